@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import sys
@@ -34,8 +35,9 @@ def _read_record(path: str) -> dict:
 
 def cmd_run(args) -> int:
     from .config import load_config
-    from .results import write_csv, write_manifest
+    from .results import atomic_write, git_revision, rows_to_csv, write_manifest
     from .runner import check_output_dir, execute, make_plan
+    from .store import package_version
 
     cfg_path = Path(args.config)
     cfg, text = load_config(cfg_path)
@@ -48,25 +50,38 @@ def cmd_run(args) -> int:
         if args.out:
             raise
         raise ConfigError(f"{cfg_path}: output: {exc}") from None
-    jobs = args.jobs or cfg.jobs
+    jobs = args.jobs or cfg.workers
     scheduler = getattr(args, "scheduler", None)
     executor = "dask" if scheduler else None
     print(f"{cfg.name}: {len(plan.groups)} embeddings, {plan.n_cells} cells, {jobs} job(s) -> {out}", file=sys.stderr)
     t0 = time.perf_counter()
     rows = execute(plan, cfg, jobs, progress=not args.quiet, out=out, fresh=getattr(args, "fresh", False),
-                   executor=executor, scheduler=scheduler)
+                   executor=executor, scheduler=scheduler, threads=getattr(args, "threads", None))
     elapsed = time.perf_counter() - t0
     stats = execute.last_stats
     if stats.get("reused_cells"):
         print(f"{stats['reused_cells']} cell(s) already in {out / 'cells'} (--fresh runs them again); "
               f"ran {stats['run_cells']} cell(s) in {stats['embeddings']} embedding(s)", file=sys.stderr)
-    write_csv(rows, out / "results.csv")
+    csv_text = rows_to_csv(rows)
+    report_key = {"results_sha256": hashlib.sha256(csv_text.encode()).hexdigest(), "plots": cfg.plots,
+                  "version": package_version(), "git_revision": git_revision()}
+    current = stats.get("run_cells") == 0 and _report_is_current(out, report_key)
+    if not current:  # a resumed run that ran nothing and finds its CSV and report in place skips both
+        atomic_write(out / "results.csv", csv_text)
     n_err = sum(r.get("status") != "ok" for r in rows)
     summary = {"cells": len(rows), "errors": n_err, "embeddings": len(plan.groups),
                "reused_cells": stats.get("reused_cells", 0)}
-    write_manifest(out / "manifest.json", cfg.model_dump(mode="json"), text, cfg_path, models, summary)
-    _tables_and_plots(out / "results.csv", out, plots=cfg.plots)
-    print(f"wrote {out / 'results.csv'}: {len(rows)} rows, {n_err} errors, {elapsed:.1f} s", file=sys.stderr)
+    if current:
+        report = _read_manifest(out).get("report")
+    else:
+        written = _tables_and_plots(out / "results.csv", out, plots=cfg.plots)
+        report = dict(report_key, files=sorted(str(p.relative_to(out)) for p in written))
+    write_manifest(out / "manifest.json", cfg.model_dump(mode="json"), text, cfg_path, models, summary,
+                   report=report)
+    if current:
+        print(f"{out / 'results.csv'}: {len(rows)} rows, {n_err} errors; unchanged, and so is its report", file=sys.stderr)
+    else:
+        print(f"wrote {out / 'results.csv'}: {len(rows)} rows, {n_err} errors, {elapsed:.1f} s", file=sys.stderr)
     if not args.quiet:
         _print_summary(out / "results.csv")
     if n_err:
@@ -75,6 +90,29 @@ def cmd_run(args) -> int:
               file=sys.stderr)
         return 1
     return 0
+
+
+def _read_manifest(out: Path) -> dict:
+    try:
+        doc = json.loads((out / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return doc if isinstance(doc, dict) else {}
+
+
+def _report_is_current(out: Path, key: dict) -> bool:
+    """Whether ``out`` holds this very CSV and the report the manifest says was made from it
+    (same CSV bytes, plots setting, meshmark version and git revision; every file present)."""
+    report = _read_manifest(out).get("report")
+    if not isinstance(report, dict) or any(report.get(k) != v for k, v in key.items()):
+        return False
+    try:
+        on_disk = hashlib.sha256((out / "results.csv").read_bytes()).hexdigest()
+    except OSError:
+        return False
+    files = report.get("files")
+    return (on_disk == key["results_sha256"] and isinstance(files, list)
+            and all((out / f).is_file() for f in files))
 
 
 def _tables_and_plots(csv_path: Path, out: Path, plots: bool = True) -> list[Path]:
@@ -234,6 +272,17 @@ def cmd_paper(args) -> int:
     return 0
 
 
+def _count(text: str) -> int:
+    """A command-line count: an integer in [1, 256]."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 1 <= n <= 256:
+        raise argparse.ArgumentTypeError(f"must be in [1, 256], got {n}")
+    return n
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="meshmark", description="Robustness benchmark for 3D mesh watermarking")
     sub = p.add_subparsers(dest="command", required=True)
@@ -241,7 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run a sweep from a YAML config")
     r.add_argument("config")
     r.add_argument("--out", help="output folder (default: the config's 'output')")
-    r.add_argument("--jobs", type=int, help="worker processes (default: the config's 'jobs')")
+    r.add_argument("--jobs", type=_count, help="worker processes (default: the config's 'jobs', else one per core)")
+    r.add_argument("--threads", type=_count,
+                   help="native threads per worker (default: the config's 'threads', else cores / jobs)")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
     r.add_argument("--fresh", action="store_true", help="ignore the finished cells stored in OUT/cells; run every cell")
     r.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask scheduler (implies executor dask)")
@@ -306,7 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--out", help="output folder (default: results/paper-figures; --ablation: results/ablation)")
     pp.add_argument("--quick", action="store_true", help="reduced mode on the embedded bunny (seconds; for tests)")
     pp.add_argument("--ablation", action="store_true", help="run the lever ablation of docs/ablation.md instead")
-    pp.add_argument("--jobs", type=int, help="worker processes of the sweep (default: the config's 'jobs')")
+    pp.add_argument("--jobs", type=_count, help="worker processes of the sweep (default: the config's 'jobs')")
     pp.add_argument("--quiet", action="store_true", help="no progress output")
     pp.set_defaults(func=cmd_paper)
     return p

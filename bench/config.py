@@ -73,7 +73,7 @@ class SweepConfig(_Strict):
     output: str = "results/sweep"
     seed: int = Field(0, ge=0)
     trials: int = Field(1, ge=1, le=1000)
-    jobs: int = Field(1, ge=1, le=256)
+    jobs: int | None = Field(None, ge=1, le=256)  # worker processes; none: one per core
     models: list[str] = Field(min_length=1)
     methods: list[MethodSpec] = Field(min_length=1)
     keys: Union[int, list[int]] = 1
@@ -87,6 +87,14 @@ class SweepConfig(_Strict):
     executor: Literal["local", "dask"] = "local"
     scheduler: str | None = None
     save_meshes: bool = False
+    threads: int | None = Field(None, ge=1, le=256)  # native threads per worker; none: cores / jobs
+
+    @property
+    def workers(self) -> int:
+        """``jobs``, or one worker process per core this process may use when it is not set."""
+        from .executors import cpu_cores
+
+        return self.jobs or cpu_cores()
 
     @field_validator("keys")
     @classmethod

@@ -1,17 +1,72 @@
 """Execution engines of the sweep (``docs/scaling.md``): a local process pool or Dask distributed.
 
-The unit of work is a group (one embedding, then its cells): ``run_group_task`` runs in a worker
-process, loads (and caches) the model itself from the group's path, writes every finished cell to
-the cell store and, with ``save_meshes``, the group's meshes and record; it returns the rows.
-Both engines call ``finished(task index, rows)`` or ``failed(task index, message)`` in the
-parent for every task, in completion order; the runner puts rows back in plan order.
+The unit of work is a *task*: one group (one embedding) and the cells of it still to run. With
+at least ``4 x workers`` tasks, each runs whole in one worker (``run_group_task``: it loads and
+caches the model, embeds once, runs its cells). With fewer, a task is split so that every worker
+has work: an ``embed_task`` computes the embedding once (calibration included), then the cells
+run in interleaved chunks (``split_cells``), each chunk a ``run_group_task`` given that
+embedding (the watermarked mesh is sent once per chunk, never per cell). Every finished cell is
+written to the cell store by the worker, and with ``save_meshes`` the group's meshes and record.
+Both engines call ``finished(task index, rows)`` (the task's rows in cell order) or
+``failed(task index, message)`` in the parent for every task, in completion order; the runner puts
+rows back in plan order, so the CSV does not depend on the engine, the worker count or the split.
+
+Native threads: a worker process gets ``threads_per_worker`` threads for the libraries that
+start their own (libigl's distance queries, OpenMP/BLAS), ``cores // workers`` by default, so that
+``--jobs N`` never runs more threads than the machine has cores (``limit_threads``).
 """
 from __future__ import annotations
 
+import math
+import os
 import re
 from pathlib import Path
 
-from .runner import COLUMNS, _one_line, run_group
+from .runner import COLUMNS, Embedding, _one_line, embed_group, error_rows, run_cells
+
+#: Environment variables read by the native libraries when they start their thread pools.
+THREAD_VARIABLES = ("IGL_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+#: Split the groups into chunks until there are about this many tasks per worker.
+TASKS_PER_WORKER = 4
+
+
+def cpu_cores() -> int:
+    """The cores this process may run on (its CPU affinity, not the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def threads_per_worker(workers: int, threads: int | None = None) -> int:
+    """``threads`` if given, else the cores shared out among ``workers`` (at least 1)."""
+    return int(threads) if threads else max(1, cpu_cores() // max(1, workers))
+
+
+def limit_threads(n: int | None) -> None:
+    """Cap the native thread pools of this process at ``n`` (None: leave them alone).
+
+    Effective for the pools not yet started: libigl reads ``IGL_NUM_THREADS`` once, at its
+    first parallel call in the process, so a worker calls this before any work."""
+    if n:
+        for name in THREAD_VARIABLES:
+            os.environ[name] = str(int(n))
+
+
+def split_cells(n_cells: int, chunks: int) -> list[list[int]]:
+    """Cell indices of each chunk, interleaved (chunk j gets j, j + k, ...) so that the costly
+    attack levels (the end of a level list) spread over the chunks."""
+    k = max(1, min(chunks, n_cells))
+    return [list(range(j, n_cells, k)) for j in range(k)]
+
+
+def split_factors(n_cells: list[int], workers: int) -> list[int]:
+    """Chunks per task: 1 (run whole) when there are enough tasks for ``workers``, else about
+    ``TASKS_PER_WORKER * workers`` chunks in all."""
+    if workers <= 1 or len(n_cells) >= TASKS_PER_WORKER * workers:
+        return [1] * len(n_cells)
+    k = math.ceil(TASKS_PER_WORKER * workers / len(n_cells))
+    return [max(1, min(n, k)) for n in n_cells]
 
 
 def _safe(text: str) -> str:
@@ -28,21 +83,41 @@ def group_mesh_dir(mesh_dir: str, group, keys: list[str] | None) -> Path:
     return Path(mesh_dir) / f"{_safe(name)}-{_safe(group.method_label)}-{tag}"
 
 
-def run_group_task(group, cells, keys, embed_metrics, attack_metrics, store_root=None, mesh_dir=None) -> list[dict]:
-    """Run one group's ``cells``; store each finished cell under ``keys`` in ``store_root``."""
+def _group_dir(group, keys, mesh_dir):
+    return group_mesh_dir(mesh_dir, group, keys) if mesh_dir else None
+
+
+def _save_embedding(gdir: Path, embedding: Embedding) -> None:
+    from watermark.mesh import save_mesh
+
+    from .cli import _write_record
+
+    save_mesh(embedding.watermarked, gdir / "watermarked.ply")
+    _write_record(gdir / "record.json", embedding.record)  # holds the key: owner-only
+
+
+def embed_task(group, embed_metrics, mesh_dir=None, keys=None, threads=None) -> Embedding:
+    """A split task's first part: the group's embedding (saved with ``save_meshes``)."""
+    limit_threads(threads)
+    embedding = embed_group(group, embed_metrics)
+    gdir = _group_dir(group, keys, mesh_dir)
+    if gdir is not None and embedding.watermarked is not None:
+        _save_embedding(gdir, embedding)
+    return embedding
+
+
+def run_group_task(group, cells, keys, embed_metrics, attack_metrics, store_root=None, mesh_dir=None,
+                   threads=None, embedding: Embedding | None = None) -> list[dict]:
+    """Run ``cells`` of ``group`` (embedding first unless ``embedding`` is given); store each
+    finished cell under its key in ``keys`` in ``store_root``."""
     from watermark.mesh import save_mesh
 
     from .store import CellStore
 
+    limit_threads(threads)
     store = CellStore(store_root, COLUMNS) if store_root and keys else None
-    gdir = group_mesh_dir(mesh_dir, group, keys) if mesh_dir else None
+    gdir = _group_dir(group, keys, mesh_dir)
     out_root = Path(store_root).parent if store_root else None
-
-    def on_embed(watermarked, record):
-        from .cli import _write_record
-
-        save_mesh(watermarked, gdir / "watermarked.ply")
-        _write_record(gdir / "record.json", record)  # holds the key: owner-only
 
     def on_cell(index, cell, rows, attacked):
         meshes = None
@@ -56,49 +131,121 @@ def run_group_task(group, cells, keys, embed_metrics, attack_metrics, store_root
             except OSError:  # a worker that cannot reach the output folder: the parent stores the rows
                 pass
 
-    return run_group(group, cells, embed_metrics, attack_metrics,
-                     on_embed=on_embed if gdir is not None else None,
+    if embedding is None:
+        embedding = embed_group(group, embed_metrics)
+        if gdir is not None and embedding.watermarked is not None:
+            _save_embedding(gdir, embedding)
+    return run_cells(group, cells, embedding, attack_metrics,
                      on_cell=on_cell if (store is not None or gdir is not None) else None)
 
 
 BROKEN = "worker: BrokenProcessPool: the worker process died while running this group"
 
 
-def run_local(tasks: list[tuple], workers: int, finished, failed) -> None:
-    """A ProcessPoolExecutor; the groups of a pool broken by a dying worker each run again alone,
-    so only a group that kills its own worker again ends as 'worker:' error rows."""
-    broken = _run_pool(tasks, list(range(len(tasks))), workers, finished, failed)
+class _Driver:
+    """Submits the tasks (whole, or embedding then chunks) and reports each task once, complete.
+
+    ``submit(fn, *args)`` returns a future with ``result()``; ``wait_any(futures)`` returns the
+    finished ones. ``broken`` is the exception type meaning "the pool died" (local pool only):
+    the tasks it hits are returned by ``run`` instead of reported."""
+
+    def __init__(self, tasks, workers, threads, finished, failed, broken=(), chain=False):
+        self.tasks, self.threads, self.finished, self.failed = tasks, threads, finished, failed
+        self.broken_type = broken
+        self.chain = chain  # the engine takes a future as an argument (Dask): chunks wait there
+        self.factors = split_factors([len(t[1]) for t in tasks], workers)
+
+    def run(self, indices, submit, wait_any) -> list[int]:
+        pending, chunks, dead, broken = {}, {}, set(), []
+        for t in indices:
+            args = self.tasks[t]
+            if self.factors[t] == 1:
+                pending[submit(run_group_task, *args[:7], self.threads)] = (t, None)
+            else:
+                group, _, keys, embed_metrics = args[:4]
+                embedding = submit(embed_task, group, embed_metrics, args[6], keys, self.threads)
+                if self.chain:  # the chunks get the future: the worker holding it shares one embedding
+                    self._submit_chunks(t, embedding, submit, pending, chunks)
+                else:
+                    pending[embedding] = (t, "embed")
+        while pending:
+            for fut in wait_any(list(pending)):
+                t, part = pending.pop(fut)
+                if t in dead:
+                    continue
+                try:
+                    value = fut.result()
+                except self.broken_type:
+                    dead.add(t)
+                    broken.append(t)
+                    continue
+                except Exception as exc:  # cannot happen in the tasks (they catch), but never lose the rows
+                    dead.add(t)
+                    self.failed(t, f"worker: {_one_line(exc)}")
+                    continue
+                if part is None:
+                    self.finished(t, value)
+                elif part == "embed":
+                    self._submit_chunks(t, value, submit, pending, chunks)
+                else:
+                    done = chunks[t]
+                    done[part] = value
+                    if all(rows is not None for rows in done.values()):
+                        self.finished(t, self._assemble(t, done))
+        return sorted(broken)
+
+    def _submit_chunks(self, t, embedding: Embedding, submit, pending, chunks) -> None:
+        group, cells, keys, embed_metrics, attack_metrics, store_root, mesh_dir = self.tasks[t][:7]
+        if isinstance(embedding, Embedding) and embedding.watermarked is None:  # the group fails: no worker needed
+            self.finished(t, error_rows(group, cells, embedding.error, embedding.base_row))
+            return
+        parts = split_cells(len(cells), self.factors[t])
+        chunks[t] = {j: None for j in range(len(parts))}
+        for j, idx in enumerate(parts):
+            fut = submit(run_group_task, group, [cells[i] for i in idx], [keys[i] for i in idx] if keys else None,
+                         embed_metrics, attack_metrics, store_root, mesh_dir, self.threads, embedding)
+            pending[fut] = (t, j)
+
+    def _assemble(self, t, done: dict) -> list[dict]:
+        group, cells = self.tasks[t][:2]
+        n = len(group.row_specs())
+        per_cell = [None] * len(cells)
+        for j, idx in enumerate(split_cells(len(cells), self.factors[t])):
+            for pos, i in enumerate(idx):
+                per_cell[i] = done[j][pos * n:(pos + 1) * n]
+        return [row for rows in per_cell for row in rows]
+
+
+def run_local(tasks: list[tuple], workers: int, finished, failed, threads: int | None = None) -> None:
+    """A ProcessPoolExecutor of ``workers`` processes with ``threads`` native threads each
+    (default: the cores shared out); the tasks of a pool broken by a dying worker each run
+    again whole and alone, so only a group that kills its own worker again ends as 'worker:'
+    error rows."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    threads = threads_per_worker(workers, threads)
+    driver = _Driver(tasks, workers, threads, finished, failed, broken=BrokenProcessPool)
+    broken = _run_pool(driver, list(range(len(tasks))), workers)
+    alone = _Driver(tasks, 1, threads, finished, failed, broken=BrokenProcessPool)
     for t in broken:
-        if _run_pool(tasks, [t], 1, finished, failed):
+        if _run_pool(alone, [t], 1):
             failed(t, BROKEN)
 
 
-def _run_pool(tasks, indices, workers, finished, failed) -> list[int]:
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
+def _run_pool(driver: _Driver, indices: list[int], workers: int) -> list[int]:
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    broken = []
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(run_group_task, *tasks[t]): t for t in indices}
-        for fut in as_completed(futures):
-            t = futures[fut]
-            try:
-                rows = fut.result()
-            except BrokenProcessPool:
-                broken.append(t)
-                continue
-            except Exception as exc:  # cannot happen in run_group (it catches), but never lose the rows
-                failed(t, f"worker: {_one_line(exc)}")
-                continue
-            finished(t, rows)
-    return sorted(broken)
+    with ProcessPoolExecutor(max_workers=workers, initializer=limit_threads, initargs=(driver.threads,)) as pool:
+        return driver.run(indices, pool.submit, lambda fs: wait(fs, return_when=FIRST_COMPLETED).done)
 
 
-def run_dask(tasks: list[tuple], jobs: int, scheduler: str | None, finished, failed) -> None:
-    """One Dask task per group on the cluster at ``scheduler`` (tcp://HOST:PORT), or on a
-    LocalCluster of ``jobs`` single-threaded worker processes when there is none."""
+def run_dask(tasks: list[tuple], jobs: int, scheduler: str | None, finished, failed, threads: int | None = None) -> None:
+    """The tasks on the cluster at ``scheduler`` (tcp://HOST:PORT), or on a LocalCluster of
+    ``jobs`` single-threaded worker processes when there is none. ``threads``: native threads per
+    task (default: the cores shared out on a LocalCluster; unlimited on a remote cluster, whose
+    machines are not known here)."""
     try:
-        from distributed import Client, LocalCluster, as_completed
+        from distributed import Client, LocalCluster, wait
     except ImportError:
         from watermark.errors import MeshmarkError
 
@@ -106,23 +253,21 @@ def run_dask(tasks: list[tuple], jobs: int, scheduler: str | None, finished, fai
     cluster = None
     if scheduler:
         client = Client(scheduler, timeout="30s")
+        workers = max(1, len(client.scheduler_info().get("workers", {})) or jobs)
     else:
-        cluster = LocalCluster(n_workers=max(1, min(jobs, len(tasks))), threads_per_worker=1, processes=True,
+        workers = max(1, min(jobs, sum(len(t[1]) for t in tasks)))
+        threads = threads_per_worker(workers, threads)
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address=":0")  # any free port
         client = Client(cluster)
     try:
-        futures = {}
-        for t, args in enumerate(tasks):
-            fut = client.submit(run_group_task, *args, pure=False, key=f"meshmark-group-{args[0].index}-{t}")
-            futures[fut] = t
-        for fut in as_completed(list(futures)):
-            t = futures[fut]
-            try:
-                rows = fut.result()
-            except Exception as exc:  # KilledWorker (a worker died too often), a lost connection...
-                failed(t, f"worker: {_one_line(exc)}")
-                continue
-            finished(t, rows)
+        n = iter(range(10 ** 9))
+
+        def submit(fn, *args):
+            return client.submit(fn, *args, pure=False, key=f"meshmark-{fn.__name__}-{next(n)}")
+
+        _Driver(tasks, workers, threads, finished, failed, chain=True).run(
+            list(range(len(tasks))), submit, lambda fs: wait(fs, return_when="FIRST_COMPLETED").done)
     finally:
         client.close()
         if cluster is not None:

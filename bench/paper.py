@@ -442,7 +442,7 @@ def run_paper(config: str | Path | None = None, out: str | Path = "results/paper
     base = None
     if quick:
         cfg, base = _quick_config(cfg, out)
-    rows, plan, written = _run_sweep(cfg, cfg_path, text, out, jobs or cfg.jobs, progress, base)
+    rows, plan, written = _run_sweep(cfg, cfg_path, text, out, jobs or cfg.workers, progress, base)
     log(f"sweep: {len(rows)} cells in {time.perf_counter() - t0:.0f} s")
     note = (f"Table 1 of the paper beside ours: rho mean [min] over {cfg.keys} key(s) and the trials; "
             f"config {cfg_path.name}{' (quick)' if quick else ''}.")
@@ -450,7 +450,7 @@ def run_paper(config: str | Path | None = None, out: str | Path = "results/paper
     written += _write_table(claims_table(rows), out, "robustness_vs_paper",
                             "Sec. 3.2-3.3 claims of the paper beside ours: rho mean [min]; det = share of "
                             "cells with rho > threshold and p < 1e-6.")
-    figs, numbers = _figures(cfg, plan, rows, out, quick, jobs or cfg.jobs, log)
+    figs, numbers = _figures(cfg, plan, rows, out, quick, jobs or cfg.workers, log)
     written += figs
     p = out / "figures.csv"
     atomic_write_text(p, pd.DataFrame(numbers).to_csv(index=False))
@@ -527,7 +527,7 @@ def run_ablation(config: str | Path | None = None, out: str | Path = "results/ab
     out = Path(out)
     check_output_dir(out)
     t0 = time.perf_counter()
-    rows, _, written = _run_sweep(cfg, cfg_path, text, out, jobs or cfg.jobs, progress)
+    rows, _, written = _run_sweep(cfg, cfg_path, text, out, jobs or cfg.workers, progress)
     written += _write_table(ablation_table(rows), out, "ablation",
                             f"Lever ablation, config {cfg_path.name} ({ABLATION_KEYS} keys, {ABLATION_TRIALS} "
                             f"trials): embedding distortion (mean over keys) and rho mean [min] over keys and "

@@ -91,7 +91,10 @@ def package_versions() -> dict[str, str | None]:
     return out
 
 
-def write_manifest(path: Path, config: dict, config_text: str, config_path: Path, models: dict, summary: dict) -> None:
+def write_manifest(path: Path, config: dict, config_text: str, config_path: Path, models: dict, summary: dict,
+                   report: dict | None = None) -> None:
+    """``manifest.json``: the config, models, versions, summary and, with ``report``, what the
+    report was made from (``meshmark run`` skips a report that is still current)."""
     manifest = {
         "config_file": str(config_path),
         "config_sha256": hashlib.sha256(config_text.encode()).hexdigest(),
@@ -103,6 +106,8 @@ def write_manifest(path: Path, config: dict, config_text: str, config_path: Path
         "packages": package_versions(),
         "summary": summary,
     }
+    if report is not None:
+        manifest["report"] = report
     atomic_write_text(path, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
 
 

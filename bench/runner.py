@@ -140,18 +140,23 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0] if text else ''}"[:500]
 
 
-def run_group(group: Group, cells: list[Cell], embed_metrics: list[str], attack_metrics: list[str],
-              on_embed=None, on_cell=None) -> list[dict]:
-    """Embed once, then run every cell (and its null runs); failures become rows with status=error.
+@dataclass
+class Embedding:
+    """A group's embedding, computed once and shared by its cells (``embed_group``).
 
-    ``on_embed(watermarked, record)`` is called after a successful embedding and
-    ``on_cell(index, cell, rows, attacked)`` after each cell with the cell's rows (the cell store
-    and ``save_meshes``, ``bench.executors``); neither changes the rows."""
+    ``watermarked`` is None when the embedding failed; ``error`` then says why."""
+    base_row: dict
+    watermarked: Mesh | None = None
+    record: dict | None = None
+    error: str | None = None
+
+
+def embed_group(group: Group, embed_metrics: list[str]) -> Embedding:
+    """Embed (with calibration when the group asks for it) and measure the embedding metrics."""
     base_row = {
         "model": group.model, "method": group.method, "method_label": group.method_label,
         "method_params": stable_json(group.method_params), "key": group.key,
     }
-    rows = []
     try:
         original = _model(group.model_path)
         base_row.update(n_vertices=original.n_vertices, n_faces=original.n_faces)
@@ -169,30 +174,40 @@ def run_group(group: Group, cells: list[Cell], embed_metrics: list[str], attack_
         base_row["t_embed_s"] = time.perf_counter() - t0
         for name, value in metric_lib.measure(embed_metrics, original, watermarked).items():
             base_row[f"embed_{name}"] = value
-    except Exception as exc:  # the whole group fails: one error row per cell and hypothesis
-        return error_rows(group, cells, f"embed: {_one_line(exc)}", base_row)
-    if on_embed is not None:
-        on_embed(watermarked, record)
+    except Exception as exc:
+        return Embedding(base_row, error=f"embed: {_one_line(exc)}")
+    return Embedding(base_row, watermarked, record)
+
+
+def run_group(group: Group, cells: list[Cell], embed_metrics: list[str], attack_metrics: list[str],
+              on_embed=None, on_cell=None) -> list[dict]:
+    """Embed once, then run every cell (and its null runs); failures become rows with status=error.
+
+    ``on_embed(watermarked, record)`` is called after a successful embedding and
+    ``on_cell(index, cell, rows, attacked)`` after each cell with the cell's rows (the cell store
+    and ``save_meshes``, ``bench.executors``); neither changes the rows."""
+    embedding = embed_group(group, embed_metrics)
+    if embedding.watermarked is not None and on_embed is not None:
+        on_embed(embedding.watermarked, embedding.record)
+    return run_cells(group, cells, embedding, attack_metrics, on_cell)
+
+
+def run_cells(group: Group, cells: list[Cell], embedding: Embedding, attack_metrics: list[str],
+              on_cell=None) -> list[dict]:
+    """The rows of ``cells`` (each with its null runs) on the group's ``embedding``.
+
+    A failed embedding gives one error row per cell and hypothesis (and calls no ``on_cell``)."""
+    if embedding.watermarked is None:  # the whole group fails
+        return error_rows(group, cells, embedding.error, embedding.base_row)
+    base_row, watermarked, record = embedding.base_row, embedding.watermarked, embedding.record
+    original = _model(group.model_path)
+    method = get_method(group.method)
+    rows = []
     for index, cell in enumerate(cells):
         first = len(rows)
         row = dict(base_row, **_cell_columns(cell), hypothesis=H1, extract_key=group.key)
-        stage = "attack"
-        attacked = None
-        try:
-            t0 = time.perf_counter()
-            attacked = apply_attack(cell.attack, watermarked, cell.seed, **cell.level)
-            row["t_attack_s"] = time.perf_counter() - t0
-            row["n_vertices_attacked"] = attacked.n_vertices
-            stage = "extract"
-            _extract_into(row, method, attacked, record, original)
-            stage = "metric"
-            for name, value in metric_lib.measure(attack_metrics, watermarked, attacked).items():
-                row[f"attack_{name}"] = value
-            row["status"] = "ok"
-        except Exception as exc:
-            row.update(status="error", error=f"{stage}: {_one_line(exc)}")
-            if os.environ.get("MESHMARK_DEBUG"):
-                traceback.print_exc()
+        attacked = _attack_row(row, cell, watermarked, method, record, original,
+                               lambda a: metric_lib.measure(attack_metrics, watermarked, a))
         rows.append(row)
         if group.null_unwatermarked:
             rows.append(_null_unwatermarked(group, cell, base_row, method, record, original, attack_metrics))
@@ -241,29 +256,42 @@ def _unwatermarked_attack_metrics(model_path: str, attack: str, level_json: str,
     return tuple(metric_lib.measure(list(names), original, attacked).items())
 
 
-def _null_unwatermarked(group: Group, cell: Cell, base_row: dict, method, record: dict, original,
-                        attack_metrics: list[str]) -> dict:
-    """H0 row: the cell's attack (same seed) on the unwatermarked original, extracted with the record."""
-    row = dict(base_row, **_cell_columns(cell), hypothesis=H0_UNWATERMARKED, extract_key=group.key)
+def _attack_row(row: dict, cell: Cell, target: Mesh, method, record: dict, original: Mesh, measure) -> Mesh | None:
+    """Attack ``target`` with the cell's attack and seed, extract into ``row``, then put
+    ``measure(attacked)`` in its ``attack_*`` columns; a failure is ``status=error`` naming the
+    stage. Returns the attacked mesh (None when the attack failed)."""
     stage = "attack"
+    attacked = None
     try:
         t0 = time.perf_counter()
-        attacked = apply_attack(cell.attack, original, cell.seed, **cell.level)
+        attacked = apply_attack(cell.attack, target, cell.seed, **cell.level)
         row["t_attack_s"] = time.perf_counter() - t0
         row["n_vertices_attacked"] = attacked.n_vertices
         stage = "extract"
         _extract_into(row, method, attacked, record, original)
         stage = "metric"
-        if attack_metrics and group.null_metrics:
-            values = _unwatermarked_attack_metrics(group.model_path, cell.attack, stable_json(cell.level),
-                                                   cell.seed, tuple(attack_metrics))
-            for name, value in values:
-                row[f"attack_{name}"] = value
+        for name, value in measure(attacked).items():
+            row[f"attack_{name}"] = value
         row["status"] = "ok"
     except Exception as exc:
         row.update(status="error", error=f"{stage}: {_one_line(exc)}")
         if os.environ.get("MESHMARK_DEBUG"):
             traceback.print_exc()
+    return attacked
+
+
+def _null_unwatermarked(group: Group, cell: Cell, base_row: dict, method, record: dict, original,
+                        attack_metrics: list[str]) -> dict:
+    """H0 row: the cell's attack (same seed) on the unwatermarked original, extracted with the record."""
+    row = dict(base_row, **_cell_columns(cell), hypothesis=H0_UNWATERMARKED, extract_key=group.key)
+
+    def measure(_attacked):  # the same for every method setting and key of the model: cached
+        if not (attack_metrics and group.null_metrics):
+            return {}
+        return dict(_unwatermarked_attack_metrics(group.model_path, cell.attack, stable_json(cell.level),
+                                                  cell.seed, tuple(attack_metrics)))
+
+    _attack_row(row, cell, original, method, record, original, measure)
     return row
 
 
@@ -273,7 +301,8 @@ def _cell_columns(cell: Cell) -> dict:
 
 
 def execute(plan: Plan, cfg: SweepConfig, jobs: int, progress: bool = True, out: Path | str | None = None,
-            fresh: bool = False, executor: str | None = None, scheduler: str | None = None) -> list[dict]:
+            fresh: bool = False, executor: str | None = None, scheduler: str | None = None,
+            threads: int | None = None) -> list[dict]:
     """Run every group (in ``jobs`` processes) and return the rows in plan order.
 
     ``out``: the output folder; its cell store (``OUT/cells``, ``bench.store``) receives every
@@ -281,7 +310,9 @@ def execute(plan: Plan, cfg: SweepConfig, jobs: int, progress: bool = True, out:
     ``fresh``). A group whose cells are all stored is not embedded at all. Rows read back from
     the store hold their CSV text. ``executor``: ``local`` (a process pool) or ``dask`` (one task
     per group; ``scheduler`` an address, or none for a LocalCluster of ``jobs`` workers);
-    default the config's. See ``docs/scaling.md``.
+    default the config's. ``threads``: native threads per worker process (default: the config's
+    ``threads``, else the cores shared out among the workers; in this process, with ``jobs`` 1:
+    unlimited). See ``docs/scaling.md``.
     """
     from tqdm import tqdm
 
@@ -290,6 +321,7 @@ def execute(plan: Plan, cfg: SweepConfig, jobs: int, progress: bool = True, out:
 
     executor = executor or ("dask" if scheduler or cfg.scheduler else cfg.executor)
     scheduler = scheduler or cfg.scheduler
+    threads = threads or cfg.threads
     store = CellStore(Path(out) / "cells", COLUMNS) if out is not None else None
     if store is not None:
         store.remove_stale_temporaries()
@@ -337,16 +369,18 @@ def execute(plan: Plan, cfg: SweepConfig, jobs: int, progress: bool = True, out:
         finished(t, error_rows(g, cells, message))
 
     n_reused = sum(d is not None for ds in per_group for d in ds)
+    n_todo = sum(len(t[1]) for t in tasks)
     if tasks:
         if executor == "dask":
-            executors.run_dask([t[2] for t in tasks], jobs, scheduler, finished, failed)
-        elif jobs <= 1 or len(tasks) <= 1:
+            executors.run_dask([t[2] for t in tasks], jobs, scheduler, finished, failed, threads)
+        elif jobs <= 1 or n_todo <= 1:  # in this process
+            executors.limit_threads(threads)
             for t, task in enumerate(tasks):
                 finished(t, executors.run_group_task(*task[2]))
         else:
-            executors.run_local([t[2] for t in tasks], min(jobs, len(tasks)), finished, failed)
+            executors.run_local([t[2] for t in tasks], min(jobs, n_todo), finished, failed, threads)
     bar.close()
-    execute.last_stats = {"reused_cells": n_reused, "run_cells": sum(len(t[1]) for t in tasks),
+    execute.last_stats = {"reused_cells": n_reused, "run_cells": n_todo,
                           "embeddings": len(tasks)}
     return [row for ds in per_group for d in ds for row in d]
 

@@ -1,78 +1,70 @@
-"""Sweep throughput (cells per second) with 1 and 2 worker processes, and where the time goes.
+"""Sweep throughput (cells per second) with 1 and N workers, Dask, a resumed run, and where the time goes.
 
-    /work/venv/bin/python benchmarks/bench_sweep.py [CONFIG] [--jobs 1,2] [--repeat N] [--profile OUT.pstats]
+    /work/venv/bin/python benchmarks/bench_sweep.py [CONFIG] [--jobs 1,2] [--threads 1|auto]
+        [--dask] [--resume] [--repeat N] [--profile OUT.pstats]
 
-CONFIG defaults to configs/quick.yaml. For every ``--jobs`` value the sweep's plan is executed
-with ``bench.runner.execute`` (no CSV, tables or plots: the sweep itself) from a fresh
-``make_plan`` with every cache emptied first (loaded models, the unwatermarked-attack cache: each
-run loads its models and builds their topology, as ``meshmark run`` does); the wall time is the
-best of ``--repeat``.
-Cells per second = cells of the plan / wall time (``rows/s`` counts null-hypothesis rows too).
+CONFIG defaults to configs/wang2010-quick.yaml. Every measurement runs in a fresh Python process
+(nothing cached, native thread pools not started: each run loads its models and builds their
+topology as ``meshmark run`` does) and times ``bench.runner.execute`` on the config's plan (no
+CSV, tables or plots: the sweep itself); the figure kept is the best of ``--repeat``.
 
-Where the time goes (the ``--jobs 1`` run, all in this process):
+- ``--jobs 1,2``: worker processes. ``--threads`` native threads per worker (libigl's distance
+  queries): ``1`` (default: a worker is one core, so that N workers can be compared with one) or
+  ``auto`` (what ``meshmark run`` does: the cores shared out among the workers, so ``--jobs 1``
+  uses every core for those queries). Cells per second = cells of the plan / wall time.
+- ``--dask``: the same sweep on a Dask ``LocalCluster`` of the largest ``--jobs`` workers, cluster
+  start-up included (``executor: dask`` without a scheduler), against the local pool.
+- ``--resume``: ``meshmark run CONFIG --out TMP --quiet`` twice, each in its own process, timed
+  from the outside (interpreter start-up, imports, CSV, report and plots included); the second
+  run finds every cell stored.
 
-- embed, attack, extract: the CSV's timing columns, summed over the rows: ``t_embed_s`` once
-  per embedding (every row of a group repeats its embedding's time), ``t_attack_s`` and
-  ``t_extract_s`` over every row;
-- metrics: ``bench.metrics.measure`` is wrapped with a timer for the run (a call on a mesh that
-  the runner's ``apply_attack`` returned is an attack metric, any other an embedding metric), and
-  so are ``surface_distance`` (MRMS + Hausdorff, one sampling) and ``msdm2`` inside it;
-- load: ``load_mesh`` called by the runner during the sweep (reading a model file); a runner that
-  reads the models in ``make_plan`` does it before the timed part (``make_plan`` is timed apart);
-- rest: wall time minus all of the above (row assembly, the loop, timer overhead).
-
-The timers add two ``perf_counter`` calls per metric call; they are removed before the other
-runs. ``--profile`` also runs the groups once under cProfile (``--jobs 1``) and writes the stats.
-The load average (``os.getloadavg``) is printed with each figure: the machine may be shared.
+Where the time goes (the ``--jobs 1`` run, in its own process): embed, attack and extract from
+the CSV's timing columns (``t_embed_s`` once per embedding, minus the metric time of the strength
+calibration, which is reported apart); every metric call is wrapped with a timer: an embedding
+metric, a calibration metric (``bench.calibrate``) or an attack metric (a mesh returned by the
+runner's ``apply_attack``), and so are ``surface_distance`` and ``msdm2``; rest = wall time minus
+all of that. ``--profile`` also writes a cProfile of one ``--jobs 1`` pass. The 1-minute load
+average (``os.getloadavg``) is printed with each figure: the machine may be shared.
 """
 from __future__ import annotations
 
 import argparse
 import contextlib
 import cProfile
+import json
 import os
+import subprocess
 import sys
+import tempfile
 import time
 import weakref
 from collections import defaultdict
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-STAGES = ("embed", "attack", "extract", "embed metrics", "attack metrics", "load", "rest")
-
-
-def _clear_caches() -> None:
-    """Forget every loaded model (and with it the topology cached on it) and the runner's caches."""
-    from bench import runner
-
-    for name in ("_model", "_unwatermarked_attack_metrics"):
-        fn = getattr(runner, name, None)
-        if hasattr(fn, "cache_clear"):
-            fn.cache_clear()
-    models = getattr(runner, "_MODELS", None)  # the runner that loads the models in make_plan
-    if isinstance(models, dict):
-        models.clear()
+STAGES = ("embed", "calibration metrics", "embed metrics", "attack", "extract", "attack metrics", "rest")
 
 
 @contextlib.contextmanager
 def timers(acc: dict):
-    """Wrap the metric functions and model loading with timers adding into ``acc`` (seconds)."""
+    """Wrap the metric functions with timers adding into ``acc`` (seconds)."""
+    from bench import calibrate as calibrate_mod
     from bench import metrics as metric_lib
     from bench import runner
     from bench.metrics import distance, msdm2
 
     attacked = weakref.WeakSet()  # meshes the runner's attacks returned (no id reuse after GC)
-    saved = [(metric_lib, "measure", metric_lib.measure), (distance, "surface_distance", distance.surface_distance),
-             (msdm2, "msdm2", msdm2.msdm2), (runner, "load_mesh", runner.load_mesh),
+    saved = [(metric_lib, "measure", metric_lib.measure), (calibrate_mod, "measure", calibrate_mod.measure),
+             (distance, "surface_distance", distance.surface_distance), (msdm2, "msdm2", msdm2.msdm2),
              (runner, "apply_attack", runner.apply_attack)]
 
-    def timed(name, fn, key=None):
+    def timed(fn, key):
         def wrapper(*args, **kw):
             t = time.perf_counter()
             try:
                 return fn(*args, **kw)
             finally:
-                acc[key(*args) if key else name] += time.perf_counter() - t
+                acc[key(*args)] += time.perf_counter() - t
         return wrapper
 
     raw_attack = runner.apply_attack
@@ -82,11 +74,11 @@ def timers(acc: dict):
         attacked.add(out)
         return out
 
-    metric_lib.measure = timed("", saved[0][2],
-                               key=lambda names, ref, other: "attack metrics" if other in attacked else "embed metrics")
-    distance.surface_distance = timed("surface_distance (mrms, hausdorff)", saved[1][2])
-    msdm2.msdm2 = timed("msdm2", saved[2][2])
-    runner.load_mesh = timed("load", saved[3][2])  # a model read during the sweep (not in make_plan)
+    metric_lib.measure = timed(saved[0][2], lambda names, ref, other: "attack metrics" if other in attacked
+                               else "embed metrics")
+    calibrate_mod.measure = timed(saved[1][2], lambda *a: "calibration metrics")
+    distance.surface_distance = timed(saved[2][2], lambda *a: "surface_distance (mrms, hausdorff)")
+    msdm2.msdm2 = timed(saved[3][2], lambda *a: "msdm2")
     runner.apply_attack = attack
     try:
         yield
@@ -110,91 +102,144 @@ def stage_sums(rows: list[dict]) -> dict[str, float]:
     return out
 
 
-def run_sweep(cfg, cfg_path: Path, jobs: int, acc: dict | None = None):
-    """(plan, seconds in make_plan, seconds in execute, rows) of one sweep from cold caches."""
+def child(spec: dict) -> dict:
+    """One measurement in this (fresh) process: make_plan, then execute, timed."""
+    from bench.config import load_config
     from bench.runner import execute, make_plan
 
-    _clear_caches()
-    t = time.perf_counter()
-    plan = make_plan(cfg, cfg_path)  # validates; the current runner also reads the models here
-    t_plan = time.perf_counter() - t
-    with timers(acc) if acc is not None else contextlib.nullcontext():
-        t = time.perf_counter()
-        rows = execute(plan, cfg, jobs, progress=False)
-        wall = time.perf_counter() - t
-    _clear_caches()
-    return plan, t_plan, wall, rows
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("config", nargs="?", default=str(ROOT / "configs" / "quick.yaml"))
-    ap.add_argument("--jobs", default="1,2", help="comma-separated worker counts (default 1,2)")
-    ap.add_argument("--repeat", type=int, default=1, help="runs per worker count; the best is kept")
-    ap.add_argument("--profile", metavar="OUT", help="also profile one --jobs 1 pass with cProfile into OUT")
-    args = ap.parse_args(argv)
-
-    from bench.config import load_config
-    from bench.runner import make_plan, run_group
-
-    cfg_path = Path(args.config)
+    cfg_path = Path(spec["config"])
     cfg, _ = load_config(cfg_path)
+    t = time.perf_counter()
     plan = make_plan(cfg, cfg_path)
-    _clear_caches()
-    n_rows = getattr(plan, "n_rows", plan.n_cells)
-    print(f"{cfg_path}: {len(plan.groups)} embeddings, {plan.n_cells} cells, {n_rows} rows; "
-          f"{os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f}")
-
-    walls, detail = {}, None
-    for jobs in (int(j) for j in args.jobs.split(",")):
-        best = None
-        for i in range(args.repeat):
-            acc = defaultdict(float) if jobs == 1 else None
-            load0 = os.getloadavg()[0]
-            plan, t_plan, wall, rows = run_sweep(cfg, cfg_path, jobs, acc)
-            load1 = os.getloadavg()[0]
-            errors = sum(r.get("status") != "ok" for r in rows)
-            print(f"  --jobs {jobs} run {i + 1}: {wall:7.1f} s  {plan.n_cells / wall:6.2f} cells/s  "
-                  f"{n_rows / wall:6.2f} rows/s  {errors} errors  (+ make_plan {t_plan:.1f} s; "
-                  f"load average {load0:.2f} -> {load1:.2f})", flush=True)
-            if best is None or wall < best[0]:
-                best = (wall, rows, acc)
-        walls[jobs] = best[0]
-        if jobs == 1:
-            detail = best
-    if 1 in walls and len(walls) > 1:
-        for jobs, wall in walls.items():
-            if jobs != 1:
-                print(f"  speed-up --jobs {jobs} / --jobs 1: {walls[1] / wall:.2f}x")
-
-    if detail is not None:
-        wall, rows, acc = detail
+    t_plan = time.perf_counter() - t
+    acc = defaultdict(float)
+    load0 = os.getloadavg()[0]
+    with timers(acc) if spec.get("timers") else contextlib.nullcontext():
+        t = time.perf_counter()
+        rows = execute(plan, cfg, spec["jobs"], progress=False, executor=spec.get("executor", "local"),
+                       threads=spec.get("threads"))
+        wall = time.perf_counter() - t
+    out = {"wall": wall, "make_plan": t_plan, "cells": plan.n_cells, "rows": len(rows),
+           "errors": sum(r.get("status") != "ok" for r in rows), "load": [load0, os.getloadavg()[0]]}
+    if spec.get("timers"):
         sums = stage_sums(rows)
-        sums.update({k: acc.get(k, 0.0) for k in ("embed metrics", "attack metrics", "load")})
+        sums["embed"] -= acc.get("calibration metrics", 0.0)
+        sums.update({k: acc.get(k, 0.0) for k in ("calibration metrics", "embed metrics", "attack metrics")})
         sums["rest"] = wall - sum(sums.values())
-        print(f"\nwhere the --jobs 1 time goes ({wall:.1f} s wall):")
-        for stage in STAGES:
-            print(f"  {stage:<16} {sums[stage]:7.2f} s  {100 * sums[stage] / wall:5.1f} %")
-        per_metric = {k: v for k, v in acc.items() if k not in STAGES}
-        if per_metric:
-            total = sums["embed metrics"] + sums["attack metrics"]
-            print("  metric time by function (embedding + attack metrics):")
-            for name, sec in sorted(per_metric.items(), key=lambda kv: -kv[1]):
-                print(f"    {name:<36} {sec:7.2f} s  {100 * sec / total:5.1f} % of the metric time")
+        out["stages"] = sums
+        out["functions"] = {k: v for k, v in acc.items() if k not in STAGES}
+    if spec.get("profile"):
+        from bench.runner import _MODELS, run_group
 
-    if args.profile:
-        _clear_caches()
+        _MODELS.clear()
         plan = make_plan(cfg, cfg_path)
         prof = cProfile.Profile()
         prof.enable()
         for g in plan.groups:
             run_group(g, plan.cells_by_model[g.model], list(cfg.metrics), list(cfg.attack_metrics))
         prof.disable()
-        prof.dump_stats(args.profile)
+        prof.dump_stats(spec["profile"])
+    return out
+
+
+def measure(config: str, jobs: int, threads: str, repeat: int, **extra) -> dict:
+    """The best of ``repeat`` child runs (fresh processes)."""
+    from bench.executors import THREAD_VARIABLES
+
+    best = None
+    for _ in range(repeat):
+        spec = dict(config=config, jobs=jobs, threads=None if threads == "auto" else int(threads), **extra)
+        env = dict(os.environ)
+        if jobs == 1 and extra.get("executor", "local") == "local":  # the sweep runs in the child itself
+            n = spec["threads"] or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count())
+            env.update({v: str(n) for v in THREAD_VARIABLES})
+        proc = subprocess.run([sys.executable, __file__, "--child", json.dumps(spec)], env=env, cwd=ROOT,
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            sys.exit(f"measurement {spec} failed:\n{proc.stderr}")
+        result = json.loads(proc.stdout.strip().splitlines()[-1])
+        if best is None or result["wall"] < best["wall"]:
+            best = result
+    return best
+
+
+def line(label: str, r: dict) -> str:
+    return (f"  {label:<34} {r['wall']:7.1f} s  {r['cells'] / r['wall']:6.2f} cells/s  {r['errors']} errors  "
+            f"(+ make_plan {r['make_plan']:.1f} s; load average {r['load'][0]:.2f} -> {r['load'][1]:.2f})")
+
+
+def resume(config: str, jobs: int, threads: str) -> tuple[float, float]:
+    """Wall seconds of a first ``meshmark run`` into an empty folder, and of the same run again."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "bench", "run", config, "--out", str(Path(tmp) / "out"), "--quiet",
+               "--jobs", str(jobs)] + ([] if threads == "auto" else ["--threads", threads])
+        walls = []
+        for _ in range(2):
+            t = time.perf_counter()
+            proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+            walls.append(time.perf_counter() - t)
+            if proc.returncode != 0:
+                sys.exit(f"{' '.join(cmd)} failed:\n{proc.stderr}")
+        return walls[0], walls[1]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("config", nargs="?", default=str(ROOT / "configs" / "wang2010-quick.yaml"))
+    ap.add_argument("--jobs", default="1,2", help="comma-separated worker counts (default 1,2)")
+    ap.add_argument("--threads", default="1", help="native threads per worker: a number or 'auto' (default 1)")
+    ap.add_argument("--dask", action="store_true", help="also run on a Dask LocalCluster")
+    ap.add_argument("--resume", action="store_true", help="also time a first and a resumed 'meshmark run'")
+    ap.add_argument("--repeat", type=int, default=1, help="runs per measurement; the best is kept")
+    ap.add_argument("--profile", metavar="OUT", help="also profile one --jobs 1 pass with cProfile into OUT")
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        print(json.dumps(child(json.loads(args.child))))
+        return 0
+
+    config = str(Path(args.config).resolve())
+    jobs_list = [int(j) for j in args.jobs.split(",")]
+    print(f"{args.config}: {os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f}; "
+          f"threads per worker: {args.threads}", flush=True)
+    walls = {}
+    for jobs in jobs_list:
+        r = measure(config, jobs, args.threads, args.repeat, timers=jobs == 1,
+                    profile=args.profile if jobs == 1 else None)
+        walls[jobs] = r
+        print(line(f"local --jobs {jobs}", r), flush=True)
+    if 1 in walls:
+        for jobs, r in walls.items():
+            if jobs != 1:
+                print(f"  speed-up --jobs {jobs} / --jobs 1: {walls[1]['wall'] / r['wall']:.2f}x")
+    if args.dask:
+        jobs = max(jobs_list)
+        r = measure(config, jobs, args.threads, args.repeat, executor="dask")
+        print(line(f"dask LocalCluster, {jobs} workers", r), flush=True)
+        if jobs in walls:
+            print(f"  dask / local pool, {jobs} workers: {r['wall'] / walls[jobs]['wall']:.3f}")
+    if args.resume:
+        jobs = max(jobs_list)
+        first, again = resume(config, jobs, args.threads)
+        print(f"  meshmark run, first: {first:.1f} s; resumed (every cell stored): {again:.2f} s = "
+              f"{100 * again / first:.1f} % of the first (load average {os.getloadavg()[0]:.2f})")
+
+    if 1 in walls and "stages" in walls[1]:
+        r = walls[1]
+        print(f"\nwhere the --jobs 1 time goes ({r['wall']:.1f} s wall):")
+        for stage in STAGES:
+            sec = r["stages"][stage]
+            print(f"  {stage:<20} {sec:7.2f} s  {100 * sec / r['wall']:5.1f} %")
+        total = sum(r["stages"][k] for k in ("calibration metrics", "embed metrics", "attack metrics"))
+        if r["functions"] and total > 0:
+            print("  metric time by function (all metric calls):")
+            for name, sec in sorted(r["functions"].items(), key=lambda kv: -kv[1]):
+                print(f"    {name:<36} {sec:7.2f} s  {100 * sec / total:5.1f} % of the metric time")
+    if args.profile:
         import pstats
 
         print(f"\ncProfile of one --jobs 1 pass -> {args.profile}; top 15 by cumulative time:")
-        pstats.Stats(prof, stream=sys.stdout).sort_stats("cumulative").print_stats(15)
+        pstats.Stats(args.profile, stream=sys.stdout).sort_stats("cumulative").print_stats(15)
     return 0
 
 

@@ -57,7 +57,6 @@ from dataclasses import dataclass
 from typing import ClassVar, Sequence
 
 import numpy as np
-from scipy.stats import binom
 
 from .base import (
     ExtractionResult,
@@ -269,7 +268,7 @@ class ChoNormHistogram(Method):
             ber=1.0 - matches / n_bits,
             detected=bool(rho > p["threshold"]),
             n_watermarked=n_bits,
-            p_value=float(binom.sf(matches - 1, n_bits, 0.5)),
+            p_value=_binomial_tail(matches, n_bits),
             bits=[int(b) for b in bits],
             extra={"empty_bins": int(empty.sum()), "degenerate": bool(bins.degenerate)},
         )
@@ -310,3 +309,10 @@ class ChoVariance(ChoNormHistogram):
     @staticmethod
     def moment_terms(u, k):
         return np.abs(2.0 * u - 1.0) ** (2.0 * k)
+
+
+def _binomial_tail(matches: int, n_bits: int) -> float:
+    """P(X >= matches), X ~ Binomial(n_bits, 1/2): the chance of as many matching bits unmarked."""
+    from scipy.stats import binom  # imported on first use: scipy.stats costs 0.5 s to import
+
+    return float(binom.sf(matches - 1, n_bits, 0.5))

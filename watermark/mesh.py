@@ -47,6 +47,10 @@ class Mesh:
         v.setflags(write=False)
         f.setflags(write=False)
 
+    def __reduce__(self):
+        # pickled (sent to a worker) as its arrays and name: the cached derived properties stay behind
+        return (Mesh, (self.vertices, self.faces, self.name))
+
     # -- basic sizes -------------------------------------------------------------------------
     @property
     def n_vertices(self) -> int:

@@ -37,6 +37,7 @@ the benchmark resolves; libigl's exact search agrees to that level (``tests/test
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 
@@ -72,9 +73,8 @@ def surface_distance(original: Mesh, other: Mesh, samples_per_face: float = METR
     else:
         n_target = int(samples_per_face * max(original.n_faces, other.n_faces))
         measure = _two_way_distances if engine == "pymeshlab" else _two_way_distances_igl
-        fwd, bwd = measure(
-            original, other, metro_sample_points(original, n_target), metro_sample_points(other, n_target)
-        )
+        samples = _cached(original, ("samples", n_target), lambda: _read_only(metro_sample_points(original, n_target)))
+        fwd, bwd = measure(original, other, samples, metro_sample_points(other, n_target))
     out = {
         "mrms": max(fwd["rms"], bwd["rms"]) / diag,
         "hausdorff": max(fwd["max"], bwd["max"]) / diag,
@@ -136,13 +136,46 @@ def _similar_triangle_samples(corners: np.ndarray, owed: np.ndarray) -> np.ndarr
     return np.concatenate(parts) if parts else np.empty((0, 3))
 
 
+#: Per reference mesh (``surface_distance``'s ``original``): its samples by budget and its AABB
+#: tree. A sweep measures every attacked mesh of a group against the same watermarked mesh, and
+#: every calibration step against the same original; the entries go with the mesh.
+_REFERENCE_CACHE: "weakref.WeakKeyDictionary[Mesh, dict]" = weakref.WeakKeyDictionary()
+
+
+def _cached(mesh: Mesh, key, make):
+    entries = _REFERENCE_CACHE.setdefault(mesh, {})
+    if key not in entries:
+        entries[key] = make()
+    return entries[key]
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+def _aabb(mesh: Mesh):
+    import igl
+
+    tree = igl.AABB()
+    tree.init(mesh.vertices, mesh.faces)
+    return tree
+
+
 def _two_way_distances_igl(a: Mesh, b: Mesh, samples_a: np.ndarray, samples_b: np.ndarray) -> tuple[dict, dict]:
-    """As :func:`_two_way_distances`, with libigl's exact point-to-mesh distance (double precision)."""
+    """As :func:`_two_way_distances`, with libigl's exact point-to-mesh distance (double precision).
+
+    ``a``'s AABB tree is built once and cached (``igl.AABB``; the same tree and query that
+    ``igl.point_mesh_squared_distance`` builds on every call, so the same distances, bit for bit)."""
     import igl
 
     out = []
     for samples, target in ((samples_a, b), (samples_b, a)):
-        d2, _, _ = igl.point_mesh_squared_distance(np.ascontiguousarray(samples), target.vertices, target.faces)
+        samples = np.ascontiguousarray(samples)
+        if target is a:
+            d2, _, _ = _cached(a, "aabb", lambda: _aabb(a)).squared_distance(a.vertices, a.faces, samples)
+        else:
+            d2, _, _ = igl.point_mesh_squared_distance(samples, target.vertices, target.faces)
         d = np.sqrt(np.maximum(d2, 0.0))
         out.append({"rms": float(np.sqrt(np.mean(d2))), "max": float(d.max()), "mean": float(d.mean())})
     return out[0], out[1]
