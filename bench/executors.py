@@ -1,11 +1,12 @@
 """Execution engines of the sweep (``docs/scaling.md``): a local process pool or Dask distributed.
 
-The unit of work is a *task*: one group (one embedding) and the cells of it still to run. With
-at least ``4 x workers`` tasks, each runs whole in one worker (``run_group_task``: it loads and
-caches the model, embeds once, runs its cells). With fewer, a task is split so that every worker
-has work: an ``embed_task`` computes the embedding once (calibration included), then the cells
-run in interleaved chunks (``split_cells``), each chunk a ``run_group_task`` given that
-embedding (the watermarked mesh is sent once per chunk, never per cell). Every finished cell is
+The unit of work is a *task*: one group (one embedding) and the cells of it still to run. A task
+runs whole in one worker (``run_group_task``: it loads and caches the model, embeds once, runs
+its cells), except the last ``2 x workers`` tasks of a sweep run on several processes (with one):
+an ``embed_task`` computes the embedding once (calibration included), then the cells run in
+chunks that shrink towards the end (``guided_chunks``), each chunk a ``run_group_task`` given
+that embedding (the watermarked mesh is sent once per chunk, never per cell; a worker keeps the
+embeddings it was sent, ``_held``). Every finished cell is
 written to the cell store by the worker, and with ``save_meshes`` the group's meshes and record.
 Both engines call ``finished(task index, rows)`` (the task's rows in cell order) or
 ``failed(task index, message)`` in the parent for every task, in completion order; the runner puts
@@ -26,8 +27,8 @@ from .runner import COLUMNS, Embedding, _one_line, embed_group, error_rows, run_
 
 #: Environment variables read by the native libraries when they start their thread pools.
 THREAD_VARIABLES = ("IGL_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-#: Split the groups into chunks until there are about this many tasks per worker.
-TASKS_PER_WORKER = 4
+#: The last (this many x workers) tasks of a sweep are split into chunks of cells.
+SPLIT_TASKS_PER_WORKER = 2
 
 
 def cpu_cores() -> int:
@@ -53,20 +54,33 @@ def limit_threads(n: int | None) -> None:
             os.environ[name] = str(int(n))
 
 
-def split_cells(n_cells: int, chunks: int) -> list[list[int]]:
-    """Cell indices of each chunk, interleaved (chunk j gets j, j + k, ...) so that the costly
-    attack levels (the end of a level list) spread over the chunks."""
-    k = max(1, min(chunks, n_cells))
-    return [list(range(j, n_cells, k)) for j in range(k)]
+def guided_chunks(n_cells: int, workers: float) -> list[list[int]]:
+    """Consecutive cell indices in chunks, largest first, each ``remaining / (2 * workers)`` cells
+    (guided self-scheduling): workers take chunks as they free up, and the last chunks, single
+    cells, even out the finish however unequal the cells' costs."""
+    chunks, start = [], 0
+    while start < n_cells:
+        size = max(1, math.ceil((n_cells - start) / (2 * workers)))
+        chunks.append(list(range(start, start + size)))
+        start += size
+    return chunks
 
 
-def split_factors(n_cells: list[int], workers: int) -> list[int]:
-    """Chunks per task: 1 (run whole) when there are enough tasks for ``workers``, else about
-    ``TASKS_PER_WORKER * workers`` chunks in all."""
-    if workers <= 1 or len(n_cells) >= TASKS_PER_WORKER * workers:
-        return [1] * len(n_cells)
-    k = math.ceil(TASKS_PER_WORKER * workers / len(n_cells))
-    return [max(1, min(n, k)) for n in n_cells]
+def plan_chunks(n_cells: list[int], workers: int) -> list[list[list[int]] | None]:
+    """Per task: None (run whole in one worker) or its chunks (``guided_chunks``).
+
+    With one worker every task runs whole. Otherwise the last ``SPLIT_TASKS_PER_WORKER * workers``
+    tasks are split (every task of a small sweep), each as if ``max(1, workers / split tasks)``
+    workers shared it: the tasks before them keep every worker busy until the split ones fill
+    the end, and at most that many embeddings wait in the parent at a time."""
+    out: list[list[list[int]] | None] = [None] * len(n_cells)
+    if workers <= 1:
+        return out
+    split = [t for t in range(len(n_cells)) if n_cells[t] > 1][-SPLIT_TASKS_PER_WORKER * workers:]
+    share = max(1.0, workers / max(1, len(split)))
+    for t in split:
+        out[t] = guided_chunks(n_cells[t], share)
+    return out
 
 
 def _safe(text: str) -> str:
@@ -135,8 +149,40 @@ def run_group_task(group, cells, keys, embed_metrics, attack_metrics, store_root
         embedding = embed_group(group, embed_metrics)
         if gdir is not None and embedding.watermarked is not None:
             _save_embedding(gdir, embedding)
+    else:
+        embedding = _held(group, embedding)
     return run_cells(group, cells, embedding, attack_metrics,
                      on_cell=on_cell if (store is not None or gdir is not None) else None)
+
+
+_HELD: dict[str, Embedding] = {}  # in a worker: the embeddings of the last groups it ran chunks of
+HELD_GROUPS = 4
+
+
+def _held(group, embedding: Embedding) -> Embedding:
+    """The embedding this worker already holds for ``group`` when it is the same (its caches, the
+    reference samples and AABB tree of the metric, stay warm from chunk to chunk), else
+    ``embedding``, now held."""
+    import dataclasses
+
+    import numpy as np
+
+    from .config import stable_json
+
+    key = stable_json(dataclasses.asdict(group))
+    held = _HELD.get(key)
+    if held is embedding:
+        return held
+    if (held is not None and held.watermarked is not None and embedding.watermarked is not None
+            and held.base_row == embedding.base_row
+            and np.array_equal(held.watermarked.vertices, embedding.watermarked.vertices)
+            and np.array_equal(held.watermarked.faces, embedding.watermarked.faces)):
+        return held
+    _HELD.pop(key, None)
+    while len(_HELD) >= HELD_GROUPS:
+        _HELD.pop(next(iter(_HELD)))
+    _HELD[key] = embedding
+    return embedding
 
 
 BROKEN = "worker: BrokenProcessPool: the worker process died while running this group"
@@ -153,13 +199,13 @@ class _Driver:
         self.tasks, self.threads, self.finished, self.failed = tasks, threads, finished, failed
         self.broken_type = broken
         self.chain = chain  # the engine takes a future as an argument (Dask): chunks wait there
-        self.factors = split_factors([len(t[1]) for t in tasks], workers)
+        self.chunks = plan_chunks([len(t[1]) for t in tasks], workers)
 
     def run(self, indices, submit, wait_any) -> list[int]:
-        pending, chunks, dead, broken = {}, {}, set(), []
+        pending, chunks, dead, broken = {}, {}, set(), []  # chunks: task -> {chunk: rows or None}
         for t in indices:
             args = self.tasks[t]
-            if self.factors[t] == 1:
+            if self.chunks[t] is None:
                 pending[submit(run_group_task, *args[:7], self.threads)] = (t, None)
             else:
                 group, _, keys, embed_metrics = args[:4]
@@ -199,9 +245,8 @@ class _Driver:
         if isinstance(embedding, Embedding) and embedding.watermarked is None:  # the group fails: no worker needed
             self.finished(t, error_rows(group, cells, embedding.error, embedding.base_row))
             return
-        parts = split_cells(len(cells), self.factors[t])
-        chunks[t] = {j: None for j in range(len(parts))}
-        for j, idx in enumerate(parts):
+        chunks[t] = {j: None for j in range(len(self.chunks[t]))}
+        for j, idx in enumerate(self.chunks[t]):
             fut = submit(run_group_task, group, [cells[i] for i in idx], [keys[i] for i in idx] if keys else None,
                          embed_metrics, attack_metrics, store_root, mesh_dir, self.threads, embedding)
             pending[fut] = (t, j)
@@ -210,7 +255,7 @@ class _Driver:
         group, cells = self.tasks[t][:2]
         n = len(group.row_specs())
         per_cell = [None] * len(cells)
-        for j, idx in enumerate(split_cells(len(cells), self.factors[t])):
+        for j, idx in enumerate(self.chunks[t]):
             for pos, i in enumerate(idx):
                 per_cell[i] = done[j][pos * n:(pos + 1) * n]
         return [row for rows in per_cell for row in rows]

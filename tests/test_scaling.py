@@ -81,22 +81,29 @@ def in_process(tmp_path_factory):
 
 # -- how the work is cut ---------------------------------------------------------------------
 
-def test_split_cells_partitions_every_index_once_interleaved():
-    assert executors.split_cells(7, 3) == [[0, 3, 6], [1, 4], [2, 5]]
-    assert executors.split_cells(2, 5) == [[0], [1]]  # never an empty chunk
-    for n, k in ((1, 1), (10, 4), (23, 8)):
-        parts = executors.split_cells(n, k)
-        assert sorted(i for p in parts for i in p) == list(range(n))
-        assert max(map(len, parts)) - min(map(len, parts)) <= 1
+def _sizes(chunks):
+    return [len(c) for c in chunks]
 
 
-def test_split_factors():
-    # one worker, or at least 4 tasks per worker: every task runs whole
-    assert executors.split_factors([23, 23], 1) == [1, 1]
-    assert executors.split_factors([5] * 8, 2) == [1] * 8
-    # 2 tasks for 2 workers: 4 chunks each (8 in all), never more chunks than cells
-    assert executors.split_factors([23, 3], 2) == [4, 3]
-    assert executors.split_factors([40], 4) == [16]
+def test_guided_chunks_halve_the_remaining_work_per_worker():
+    # hand-computed: ceil(remaining / (2 * workers)) cells, until none remain
+    assert _sizes(executors.guided_chunks(23, 1)) == [12, 6, 3, 1, 1]
+    assert _sizes(executors.guided_chunks(7, 2)) == [2, 2, 1, 1, 1]
+    assert executors.guided_chunks(1, 4) == [[0]]
+    for n, w in ((1, 1), (10, 4), (23, 8), (100, 1.5)):
+        chunks = executors.guided_chunks(n, w)
+        assert [i for c in chunks for i in c] == list(range(n))  # consecutive, every index once
+        assert _sizes(chunks) == sorted(_sizes(chunks), reverse=True) and _sizes(chunks)[-1] == 1
+
+
+def test_plan_chunks():
+    assert executors.plan_chunks([23, 23], 1) == [None, None]  # one worker: every task whole
+    # 8 tasks on 2 workers: the first 4 whole, the last 4 (2 per worker) split as by one worker each
+    plan = executors.plan_chunks([5] * 8, 2)
+    assert plan[:4] == [None] * 4 and [_sizes(c) for c in plan[4:]] == [[3, 1, 1]] * 4
+    # a one-cell task is never split; one task on 2 workers is split as shared by both
+    plan = executors.plan_chunks([23, 1], 2)
+    assert plan[1] is None and _sizes(plan[0]) == [6, 5, 3, 3, 2, 1, 1, 1, 1]
 
 
 def test_threads_per_worker_shares_the_cores():
@@ -111,7 +118,7 @@ def test_threads_per_worker_shares_the_cores():
 
 def test_one_group_on_two_workers_gives_the_in_process_csv(tmp_path, in_process):
     plan, ref = in_process
-    assert len(plan.groups) == 1 and executors.split_factors([N_CELLS], 2) == [N_CELLS]  # really split
+    assert len(plan.groups) == 1 and len(executors.plan_chunks([N_CELLS], 2)[0]) == 5  # really split
     _, rows = _run(_write(tmp_path), 2)
     assert _csv(rows) == ref
     assert [r["hypothesis"] for r in rows[:4]] == ["h1", "h0_unwatermarked", "h0_wrong_key", "h0_wrong_key"]
