@@ -284,6 +284,17 @@ def _run_pool(driver: _Driver, indices: list[int], workers: int) -> list[int]:
         return driver.run(indices, pool.submit, lambda fs: wait(fs, return_when=FIRST_COMPLETED).done)
 
 
+def dask_worker_environ(threads: int) -> dict:
+    """Dask config for the environment of LocalCluster workers: the thread cap from their start,
+    and glibc's own malloc trimming. Dask's default ``MALLOC_TRIM_THRESHOLD_`` = 64 KiB also fixes
+    glibc's mmap threshold, so every large numpy temporary is mapped and unmapped again: 3-4 % of a
+    sweep's time here (``docs/performance.md``); None unsets it."""
+    key = "distributed.nanny.pre-spawn-environ"
+    environ = {f"{key}.{name}": str(int(threads)) for name in THREAD_VARIABLES}
+    environ[f"{key}.MALLOC_TRIM_THRESHOLD_"] = None
+    return environ
+
+
 def run_dask(tasks: list[tuple], jobs: int, scheduler: str | None, finished, failed, threads: int | None = None) -> None:
     """The tasks on the cluster at ``scheduler`` (tcp://HOST:PORT), or on a LocalCluster of
     ``jobs`` single-threaded worker processes when there is none. ``threads``: native threads per
@@ -300,10 +311,13 @@ def run_dask(tasks: list[tuple], jobs: int, scheduler: str | None, finished, fai
         client = Client(scheduler, timeout="30s")
         workers = max(1, len(client.scheduler_info().get("workers", {})) or jobs)
     else:
+        import dask
+
         workers = max(1, min(jobs, sum(len(t[1]) for t in tasks)))
         threads = threads_per_worker(workers, threads)
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=":0")  # any free port
+        with dask.config.set(dask_worker_environ(threads)):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address=":0")  # any free port
         client = Client(cluster)
     try:
         n = iter(range(10 ** 9))

@@ -13,7 +13,8 @@ CSV, tables or plots: the sweep itself); the figure kept is the best of ``--repe
   ``auto`` (what ``meshmark run`` does: the cores shared out among the workers, so ``--jobs 1``
   uses every core for those queries). Cells per second = cells of the plan / wall time.
 - ``--dask``: the same sweep on a Dask ``LocalCluster`` of the largest ``--jobs`` workers, cluster
-  start-up included (``executor: dask`` without a scheduler), against the local pool.
+  start-up included (``executor: dask`` without a scheduler), against the local pool: the two
+  run in turns ``--repeat`` times and the best of each is compared.
 - ``--resume``: ``meshmark run CONFIG --out TMP --quiet`` twice, each in its own process, timed
   from the outside (interpreter start-up, imports, CSV, report and plots included); the second
   run finds every cell stored.
@@ -212,12 +213,18 @@ def main(argv=None) -> int:
         for jobs, r in walls.items():
             if jobs != 1:
                 print(f"  speed-up --jobs {jobs} / --jobs 1: {walls[1]['wall'] / r['wall']:.2f}x")
-    if args.dask:
+    if args.dask:  # local and dask in turns (the machine's speed drifts), the best of each
         jobs = max(jobs_list)
-        r = measure(config, jobs, args.threads, args.repeat, executor="dask")
-        print(line(f"dask LocalCluster, {jobs} workers", r), flush=True)
-        if jobs in walls:
-            print(f"  dask / local pool, {jobs} workers: {r['wall'] / walls[jobs]['wall']:.3f}")
+        local, dask = walls.get(jobs), None
+        for i in range(args.repeat):
+            if i or local is None:
+                r = measure(config, jobs, args.threads, 1)
+                print(line(f"local --jobs {jobs} (again)", r), flush=True)
+                local = r if local is None or r["wall"] < local["wall"] else local
+            r = measure(config, jobs, args.threads, 1, executor="dask")
+            print(line(f"dask LocalCluster, {jobs} workers", r), flush=True)
+            dask = r if dask is None or r["wall"] < dask["wall"] else dask
+        print(f"  dask / local pool, {jobs} workers (best of each): {dask['wall'] / local['wall']:.3f}")
     if args.resume:
         jobs = max(jobs_list)
         first, again = resume(config, jobs, args.threads)

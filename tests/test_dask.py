@@ -111,3 +111,19 @@ def test_executor_dask_in_the_config_starts_a_local_cluster(config, local_csv, t
     out = tmp_path / "out"
     assert main(["run", str(cfg), "--out", str(out), "--quiet"]) == 0
     assert _csv(out / "results.csv") == local_csv
+
+
+def test_local_cluster_workers_get_the_thread_cap_and_no_malloc_trim(monkeypatch):
+    """The environment distributed's own nanny gives a LocalCluster worker under our config."""
+    import dask
+    from distributed.nanny import _get_env_variables
+
+    from bench.executors import THREAD_VARIABLES, dask_worker_environ
+
+    for name in THREAD_VARIABLES + ("MALLOC_TRIM_THRESHOLD_",):
+        monkeypatch.delenv(name, raising=False)  # an explicit variable of the parent would win
+    assert _get_env_variables("distributed.nanny.pre-spawn-environ").get("MALLOC_TRIM_THRESHOLD_") == "65536"
+    with dask.config.set(dask_worker_environ(3)):
+        env = _get_env_variables("distributed.nanny.pre-spawn-environ")
+    assert "MALLOC_TRIM_THRESHOLD_" not in env
+    assert all(env[name] == "3" for name in THREAD_VARIABLES)
