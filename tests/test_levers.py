@@ -50,10 +50,24 @@ def test_round_trip_gives_rho_one(bunny, lever):
 
 def test_defaults_are_the_faithful_method(bunny):
     p = METHOD.validate({})
-    assert (p["shape"], p["spread"], p["frame_fit"], p["resample"], p["align"]) == ("vertex", 1, "region", "auto", "icp")
+    # align: the notes' "ICP refinement against the original"; icp_refine (point-to-plane steps after
+    # point-to-point ICP) is the one that does not misalign a subdivided mesh (see the next test)
+    assert (p["shape"], p["spread"], p["frame_fit"], p["resample"], p["align"]) == ("vertex", 1, "region", "auto",
+                                                                                   "icp_refine")
     wm0, rec0 = METHOD.embed(bunny, 3)
     wm1, rec1 = METHOD.embed(bunny, 3, shape="vertex", spread=1, frame_fit="region", bump_rings=3)
     assert np.array_equal(wm0.vertices, wm1.vertices) and rec0["selected"] == rec1["selected"]
+
+
+def test_default_alignment_reads_a_midpoint_subdivided_mesh_exactly(bunny):
+    """Midpoint subdivision moves no point of the surface: with the default alignment every bit
+    must come back (plain point-to-point ICP, biased by the new edge midpoints, read BER 0.125 on
+    the built-in bunny in the wang2010-quick setting)."""
+    wm, rec = METHOD.embed(bunny, 11, n_bits=64, capacity=0.05, alpha=0.02)
+    sub = apply_attack("subdivide_midpoint", wm, 0)
+    assert sub.n_vertices > 3 * bunny.n_vertices  # really another connectivity: closest-point resampling
+    r = METHOD.extract(sub, rec, bunny)
+    assert r.ber == 0.0 and r.rho > 0.99, (r.ber, r.rho)
 
 
 @pytest.mark.parametrize("shape", ["vertex", "bump"])

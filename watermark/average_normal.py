@@ -39,9 +39,12 @@ Levers beyond the paper (each a parameter; the defaults are the faithful method 
   where the line from the original's frame origin through them meets the tested surface; the
   reference vertices (region, unmoved vertices) by their closest point. ``auto_ray``: index when
   the connectivity is the original's, else ray.
-- ``align: icp_refine``: after ICP, point-to-plane steps on the vertices the embedding did not move
-  (``watermark.align.refine_alignment``): exact on a renumbered copy, where ICP's matrix stops
-  ~1e-5 off.
+- ``align: icp_refine`` (the default): after ICP, point-to-plane steps on the vertices the
+  embedding did not move (``watermark.align.refine_alignment``): exact on a renumbered copy, where
+  ICP's matrix stops ~1e-5 off, and on a subdivided one, where the new vertices bias ICP's
+  point-to-point matches (midpoint subdivision moves no surface point, yet after plain ``icp``
+  the bunny read BER 0.125; after ``icp_refine`` 0). The method notes' "ICP refinement against
+  the original" does not say which ICP; ``align: icp`` is the point-to-point one alone.
 """
 from __future__ import annotations
 
@@ -159,9 +162,9 @@ class AverageNormal(Method):
               "correspondence of tested to original vertices: auto = index if the connectivity is the "
               "original's, nearest if only the vertex count is, else closest; auto_ray = index, else ray",
               "", choices=("auto", "index", "nearest", "closest", "ray", "auto_ray")),
-        Param("align", "str", "icp",
-              "alignment before resampling (ignored for index); icp_refine = icp, then 3 point-to-plane "
-              "steps on the vertices the embedding did not move", "",
+        Param("align", "str", "icp_refine",
+              "alignment before resampling (ignored for index); icp = moments, then point-to-point ICP; "
+              "icp_refine = icp, then 3 point-to-plane steps on the vertices the embedding did not move", "",
               choices=("none", "moments", "icp", "icp_refine")),
         Param("shape", "str", "vertex",
               "vertex: move each selected vertex alone (Eq. 6); bump: apply its radial factor to its "
