@@ -9,7 +9,8 @@ that embedding (the watermarked mesh is sent once per chunk, never per cell; a w
 embeddings it was sent, ``_held``). Every finished cell is
 written to the cell store by the worker, and with ``save_meshes`` the group's meshes and record.
 Both engines call ``finished(task index, rows)`` (the task's rows in cell order) or
-``failed(task index, message)`` in the parent for every task, in completion order; the runner puts
+``failed(task index, message)`` in the parent for every task, in completion order, and
+``progress(task index, rows)`` for each chunk of a split task as it comes back; the runner puts
 rows back in plan order, so the CSV does not depend on the engine, the worker count or the split.
 
 Native threads: a worker process gets ``threads_per_worker`` threads for the libraries that
@@ -195,8 +196,9 @@ class _Driver:
     finished ones. ``broken`` is the exception type meaning "the pool died" (local pool only):
     the tasks it hits are returned by ``run`` instead of reported."""
 
-    def __init__(self, tasks, workers, threads, finished, failed, broken=(), chain=False):
+    def __init__(self, tasks, workers, threads, finished, failed, broken=(), chain=False, progress=None):
         self.tasks, self.threads, self.finished, self.failed = tasks, threads, finished, failed
+        self.progress = progress  # progress(task index, rows) after each chunk
         self.broken_type = broken
         self.chain = chain  # the engine takes a future as an argument (Dask): chunks wait there
         self.chunks = plan_chunks([len(t[1]) for t in tasks], workers)
@@ -236,6 +238,8 @@ class _Driver:
                 else:
                     done = chunks[t]
                     done[part] = value
+                    if self.progress is not None:
+                        self.progress(t, len(value))
                     if all(rows is not None for rows in done.values()):
                         self.finished(t, self._assemble(t, done))
         return sorted(broken)
@@ -261,7 +265,8 @@ class _Driver:
         return [row for rows in per_cell for row in rows]
 
 
-def run_local(tasks: list[tuple], workers: int, finished, failed, threads: int | None = None) -> None:
+def run_local(tasks: list[tuple], workers: int, finished, failed, threads: int | None = None,
+              progress=None) -> None:
     """A ProcessPoolExecutor of ``workers`` processes with ``threads`` native threads each
     (default: the cores shared out); the tasks of a pool broken by a dying worker each run
     again whole and alone, so only a group that kills its own worker again ends as 'worker:'
@@ -269,7 +274,7 @@ def run_local(tasks: list[tuple], workers: int, finished, failed, threads: int |
     from concurrent.futures.process import BrokenProcessPool
 
     threads = threads_per_worker(workers, threads)
-    driver = _Driver(tasks, workers, threads, finished, failed, broken=BrokenProcessPool)
+    driver = _Driver(tasks, workers, threads, finished, failed, broken=BrokenProcessPool, progress=progress)
     broken = _run_pool(driver, list(range(len(tasks))), workers)
     alone = _Driver(tasks, 1, threads, finished, failed, broken=BrokenProcessPool)
     for t in broken:
@@ -295,7 +300,8 @@ def dask_worker_environ(threads: int) -> dict:
     return environ
 
 
-def run_dask(tasks: list[tuple], jobs: int, scheduler: str | None, finished, failed, threads: int | None = None) -> None:
+def run_dask(tasks: list[tuple], jobs: int, scheduler: str | None, finished, failed, threads: int | None = None,
+             progress=None) -> None:
     """The tasks on the cluster at ``scheduler`` (tcp://HOST:PORT), or on a LocalCluster of
     ``jobs`` single-threaded worker processes when there is none. ``threads``: native threads per
     task (default: the cores shared out on a LocalCluster; unlimited on a remote cluster, whose
@@ -309,7 +315,9 @@ def run_dask(tasks: list[tuple], jobs: int, scheduler: str | None, finished, fai
     cluster = None
     if scheduler:
         client = Client(scheduler, timeout="30s")
-        workers = max(1, len(client.scheduler_info().get("workers", {})) or jobs)
+        # task slots: the workers' threads (a worker started with --nthreads 4 runs 4 tasks at once)
+        slots = sum(client.nthreads().values())
+        workers = max(1, slots or jobs)
     else:
         import dask
 
@@ -325,7 +333,7 @@ def run_dask(tasks: list[tuple], jobs: int, scheduler: str | None, finished, fai
         def submit(fn, *args):
             return client.submit(fn, *args, pure=False, key=f"meshmark-{fn.__name__}-{next(n)}")
 
-        _Driver(tasks, workers, threads, finished, failed, chain=True).run(
+        _Driver(tasks, workers, threads, finished, failed, chain=True, progress=progress).run(
             list(range(len(tasks))), submit, lambda fs: wait(fs, return_when="FIRST_COMPLETED").done)
     finally:
         client.close()

@@ -362,7 +362,13 @@ def execute(plan: Plan, cfg: SweepConfig, jobs: int, progress: bool = True, out:
             if store is not None and (not store.exists(args[2][j])
                                       or (rows_ok(cell_rows) and store.get(args[2][j]) is None)):
                 store.put(args[2][j], cell_rows)
-        bar.update(len(rows))
+        bar.update(len(rows) - counted.pop(t, 0))
+
+    counted: dict[int, int] = {}  # rows of a split task already shown by the progress bar
+
+    def progress(t: int, n_rows: int) -> None:  # a chunk of task t came back
+        counted[t] = counted.get(t, 0) + n_rows
+        bar.update(n_rows)
 
     def failed(t: int, message: str) -> None:
         g, cells = tasks[t][2][0], tasks[t][2][1]
@@ -372,13 +378,13 @@ def execute(plan: Plan, cfg: SweepConfig, jobs: int, progress: bool = True, out:
     n_todo = sum(len(t[1]) for t in tasks)
     if tasks:
         if executor == "dask":
-            executors.run_dask([t[2] for t in tasks], jobs, scheduler, finished, failed, threads)
+            executors.run_dask([t[2] for t in tasks], jobs, scheduler, finished, failed, threads, progress)
         elif jobs <= 1 or n_todo <= 1:  # in this process
             executors.limit_threads(threads)
             for t, task in enumerate(tasks):
                 finished(t, executors.run_group_task(*task[2]))
         else:
-            executors.run_local([t[2] for t in tasks], min(jobs, n_todo), finished, failed, threads)
+            executors.run_local([t[2] for t in tasks], min(jobs, n_todo), finished, failed, threads, progress)
     bar.close()
     execute.last_stats = {"reused_cells": n_reused, "run_cells": n_todo,
                           "embeddings": len(tasks)}

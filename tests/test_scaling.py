@@ -270,3 +270,21 @@ def test_resumed_run_keeps_csv_and_report_and_remakes_a_missing_file(tmp_path, c
     assert main(["run", str(path), "--out", str(out), "--quiet", "--jobs", "1"]) == 0
     with open(out / "results.csv", newline="") as fh:
         assert len(list(csv.DictReader(fh))) == N_CELLS * 4
+
+
+def test_progress_counts_every_row_once_with_chunks(tmp_path, monkeypatch):
+    """The progress bar moves as chunks come back and ends at the plan's row count exactly."""
+    import tqdm
+
+    updates = []
+    real = tqdm.tqdm
+
+    class Bar(real):
+        def update(self, n=1):
+            updates.append(n)
+            return super().update(n)
+
+    monkeypatch.setattr(tqdm, "tqdm", Bar)
+    plan, rows = _run(_write(tmp_path), 2)
+    assert sum(updates) == plan.n_rows == len(rows) == N_CELLS * 4
+    assert len([n for n in updates if n]) == 5  # one update per chunk (2, 2, 1, 1, 1 cells)
