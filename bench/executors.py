@@ -6,8 +6,8 @@ its cells), except the last ``2 x workers`` tasks of a sweep run on several proc
 an ``embed_task`` computes the embedding once (calibration included), then the cells run in
 chunks that shrink towards the end (``guided_chunks``), each chunk a ``run_group_task`` given
 that embedding (the watermarked mesh is sent once per chunk, never per cell; a worker keeps the
-embeddings it was sent, ``_held``). Every finished cell is
-written to the cell store by the worker, and with ``save_meshes`` the group's meshes and record.
+embeddings it was sent, ``_held``). Every finished cell is written to the cell store by the
+worker, and with ``save_meshes`` the group's meshes and record.
 Both engines call ``finished(task index, rows)`` (the task's rows in cell order) or
 ``failed(task index, message)`` in the parent for every task, in completion order, and
 ``progress(task index, rows)`` for each chunk of a split task as it comes back; the runner puts
