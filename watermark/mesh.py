@@ -172,10 +172,7 @@ class Mesh:
 
 def validate_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh") -> None:
     """Raise :class:`MeshError` naming ``where`` and the problem when the arrays are no mesh."""
-    if vertices.ndim != 2 or vertices.shape[1] != 3:
-        raise MeshError(f"{where}: vertices must have shape (n, 3), got {vertices.shape}")
-    if faces.ndim != 2 or faces.shape[1] != 3:
-        raise MeshError(f"{where}: faces must be triangles, shape (m, 3), got {faces.shape}")
+    _check_shapes(vertices, faces, where)
     if len(vertices) == 0:
         raise MeshError(f"{where}: the mesh has no vertices")
     if len(faces) == 0:
@@ -183,11 +180,20 @@ def validate_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh"
     if not np.isfinite(vertices).all():
         bad = int((~np.isfinite(vertices)).any(axis=1).sum())
         raise MeshError(f"{where}: {bad} vertices have NaN or infinite coordinates")
-    if faces.min() < 0 or faces.max() >= len(vertices):
-        raise MeshError(
-            f"{where}: face index out of range (min {faces.min()}, max {faces.max()}, "
-            f"{len(vertices)} vertices)"
-        )
+    _check_index_range(faces, len(vertices), where)
+
+
+def _check_shapes(vertices: np.ndarray, faces: np.ndarray, where: str) -> None:
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise MeshError(f"{where}: vertices must have shape (n, 3), got {vertices.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise MeshError(f"{where}: faces must be triangles, shape (m, 3), got {faces.shape}")
+
+
+def _check_index_range(faces: np.ndarray, n_vertices: int, where: str) -> None:
+    if faces.min() < 0 or faces.max() >= n_vertices:
+        raise MeshError(f"{where}: face index out of range (min {faces.min()}, max {faces.max()}, "
+                        f"{n_vertices} vertices)")
 
 
 def builtin_model_path(name: str) -> Path:
@@ -632,15 +638,10 @@ def clean_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh", r
     log = repairs if repairs is not None else []
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
-    if vertices.ndim != 2 or vertices.shape[1] != 3:
-        raise MeshError(f"{where}: vertices must have shape (n, 3), got {vertices.shape}")
-    if faces.ndim != 2 or faces.shape[1] != 3:
-        raise MeshError(f"{where}: faces must be triangles, shape (m, 3), got {faces.shape}")
+    _check_shapes(vertices, faces, where)
     if len(faces) == 0:
         raise MeshError(f"{where}: the mesh has no faces (a point cloud is not a mesh)")
-    if faces.min() < 0 or faces.max() >= len(vertices):
-        raise MeshError(f"{where}: face index out of range (min {faces.min()}, max {faces.max()}, "
-                        f"{len(vertices)} vertices)")
+    _check_index_range(faces, len(vertices), where)
     # 1. vertices no face uses (whatever their coordinates)
     used = np.zeros(len(vertices), dtype=bool)
     used[faces.ravel()] = True
