@@ -62,13 +62,3 @@ def at_most_one(params: dict, names: tuple[str, str], default: tuple[str, float]
         params = dict(params)
         params[default[0]] = default[1]
     return params
-
-
-def drop_unreferenced(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Remove vertices that no face uses, renumbering the faces (order of the rest kept)."""
-    used = np.zeros(len(vertices), dtype=bool)
-    used[faces.ravel()] = True
-    if used.all():
-        return vertices, faces
-    remap = np.cumsum(used) - 1
-    return vertices[used], remap[faces]

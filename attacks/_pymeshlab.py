@@ -7,9 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from watermark.errors import MeshError
-from watermark.mesh import Mesh
-
-from ._common import drop_unreferenced
+from watermark.mesh import Mesh, drop_unreferenced
 
 
 def to_meshset(mesh: Mesh):

@@ -4,10 +4,10 @@ from __future__ import annotations
 import numpy as np
 
 from watermark.errors import MeshmarkError
-from watermark.mesh import Mesh
+from watermark.mesh import Mesh, drop_unreferenced
 from watermark.params import Param
 
-from ._common import AXIS_DOC, check_direction, drop_unreferenced, unit_direction
+from ._common import AXIS_DOC, check_direction, unit_direction
 from .registry import attack
 
 

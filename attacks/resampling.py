@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from watermark.mesh import Mesh
+from watermark.mesh import Mesh, drop_unreferenced
 from watermark.params import Param
 
-from ._common import at_most_one, drop_unreferenced
+from ._common import at_most_one
 from ._pymeshlab import run_filter
 from .registry import attack
 

@@ -78,11 +78,12 @@ def sqrt3_step(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.
     twin_face[interior] = he_face[order[np.searchsorted(sorted_key, rkey[interior])]]
 
     # relax the old vertices (Kobbelt); vertices on an unflipped edge stay where they are
-    edges = np.unique(np.sort(np.c_[a, b], axis=1), axis=0)
-    valence = np.bincount(edges.ravel(), minlength=n)
-    nb_sum = np.zeros_like(vertices)
-    np.add.at(nb_sum, edges[:, 0], vertices[edges[:, 1]])
-    np.add.at(nb_sum, edges[:, 1], vertices[edges[:, 0]])
+    # unique edges as 1-D keys lo * n + hi (the order of Mesh.edges_unique, no row-wise unique)
+    ekey = np.unique(np.minimum(a, b) * n + np.maximum(a, b))
+    e0, e1 = ekey // n, ekey % n
+    valence = np.bincount(np.r_[e0, e1], minlength=n)
+    ends, others = np.r_[e0, e1], np.r_[e1, e0]  # summed in np.add.at's order: the same floats
+    nb_sum = np.stack([np.bincount(ends, weights=vertices[others, k], minlength=n) for k in range(3)], axis=1)
     alpha = kobbelt_alpha(valence)[:, None]
     relaxed = (1.0 - alpha) * vertices + alpha * nb_sum / np.maximum(valence, 1)[:, None]
     fixed = np.zeros(n, dtype=bool)

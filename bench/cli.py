@@ -4,7 +4,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -65,20 +64,20 @@ def cmd_run(args) -> int:
     csv_text = rows_to_csv(rows)
     report_key = {"results_sha256": hashlib.sha256(csv_text.encode()).hexdigest(), "plots": cfg.plots,
                   "version": package_version(), "git_revision": git_revision()}
-    current = stats.get("run_cells") == 0 and _report_is_current(out, report_key)
-    if not current:  # a resumed run that ran nothing and finds its CSV and report in place skips both
+    current = _current_report(out, report_key) if stats.get("run_cells") == 0 else None
+    if current is None:  # a resumed run that ran nothing and finds its CSV and report in place skips both
         atomic_write(out / "results.csv", csv_text)
     n_err = sum(r.get("status") != "ok" for r in rows)
     summary = {"cells": len(rows), "errors": n_err, "embeddings": len(plan.groups),
                "reused_cells": stats.get("reused_cells", 0)}
-    if current:
-        report = _read_manifest(out).get("report")
+    if current is not None:
+        report = current
     else:
         written = _tables_and_plots(out / "results.csv", out, plots=cfg.plots)
         report = dict(report_key, files=sorted(str(p.relative_to(out)) for p in written))
     write_manifest(out / "manifest.json", cfg.model_dump(mode="json"), text, cfg_path, models, summary,
                    report=report)
-    if current:
+    if current is not None:
         print(f"{out / 'results.csv'}: {len(rows)} rows, {n_err} errors; unchanged, and so is its report", file=sys.stderr)
     else:
         print(f"wrote {out / 'results.csv'}: {len(rows)} rows, {n_err} errors, {elapsed:.1f} s", file=sys.stderr)
@@ -92,27 +91,21 @@ def cmd_run(args) -> int:
     return 0
 
 
-def _read_manifest(out: Path) -> dict:
+def _current_report(out: Path, key: dict) -> dict | None:
+    """The manifest's ``report`` entry when ``out`` holds this very CSV and the report made from
+    it (same CSV bytes, plots setting, meshmark version and git revision; every file present),
+    else None."""
     try:
-        doc = json.loads((out / "manifest.json").read_text())
-    except (OSError, ValueError):
-        return {}
-    return doc if isinstance(doc, dict) else {}
-
-
-def _report_is_current(out: Path, key: dict) -> bool:
-    """Whether ``out`` holds this very CSV and the report the manifest says was made from it
-    (same CSV bytes, plots setting, meshmark version and git revision; every file present)."""
-    report = _read_manifest(out).get("report")
-    if not isinstance(report, dict) or any(report.get(k) != v for k, v in key.items()):
-        return False
-    try:
+        report = json.loads((out / "manifest.json").read_text()).get("report")
         on_disk = hashlib.sha256((out / "results.csv").read_bytes()).hexdigest()
-    except OSError:
-        return False
+    except (OSError, ValueError, AttributeError):  # no manifest or CSV, not JSON, not an object
+        return None
+    if not isinstance(report, dict) or any(report.get(k) != v for k, v in key.items()):
+        return None
     files = report.get("files")
-    return (on_disk == key["results_sha256"] and isinstance(files, list)
-            and all((out / f).is_file() for f in files))
+    if on_disk != key["results_sha256"] or not isinstance(files, list):
+        return None
+    return report if all((out / f).is_file() for f in files) else None
 
 
 def _tables_and_plots(csv_path: Path, out: Path, plots: bool = True) -> list[Path]:

@@ -88,7 +88,7 @@ def _safe(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", str(text)).strip("_")[:40] or "x"
 
 
-def group_mesh_dir(mesh_dir: str, group, keys: list[str] | None) -> Path:
+def group_mesh_dir(mesh_dir: str, group) -> Path:
     """``OUT/meshes/<model>-<label>-<hash>``: the hash is the group's own (the cell keys' common part)."""
     from .store import group_hash
 
@@ -96,10 +96,6 @@ def group_mesh_dir(mesh_dir: str, group, keys: list[str] | None) -> Path:
                       "calibrate": group.calibrate, "key": int(group.key)})[:12]
     name = Path(group.model.split(":")[-1]).stem
     return Path(mesh_dir) / f"{_safe(name)}-{_safe(group.method_label)}-{tag}"
-
-
-def _group_dir(group, keys, mesh_dir):
-    return group_mesh_dir(mesh_dir, group, keys) if mesh_dir else None
 
 
 def _save_embedding(gdir: Path, embedding: Embedding) -> None:
@@ -111,13 +107,13 @@ def _save_embedding(gdir: Path, embedding: Embedding) -> None:
     _write_record(gdir / "record.json", embedding.record)  # holds the key: owner-only
 
 
-def embed_task(group, embed_metrics, mesh_dir=None, keys=None, threads=None) -> Embedding:
-    """A split task's first part: the group's embedding (saved with ``save_meshes``)."""
+def embed_task(group, embed_metrics, mesh_dir=None, threads=None) -> Embedding:
+    """The group's embedding (saved with ``save_meshes``): a split task's first part, and the
+    start of a whole one."""
     limit_threads(threads)
     embedding = embed_group(group, embed_metrics)
-    gdir = _group_dir(group, keys, mesh_dir)
-    if gdir is not None and embedding.watermarked is not None:
-        _save_embedding(gdir, embedding)
+    if mesh_dir and embedding.watermarked is not None:
+        _save_embedding(group_mesh_dir(mesh_dir, group), embedding)
     return embedding
 
 
@@ -131,7 +127,7 @@ def run_group_task(group, cells, keys, embed_metrics, attack_metrics, store_root
 
     limit_threads(threads)
     store = CellStore(store_root, COLUMNS) if store_root and keys else None
-    gdir = _group_dir(group, keys, mesh_dir)
+    gdir = group_mesh_dir(mesh_dir, group) if mesh_dir else None
     out_root = Path(store_root).parent if store_root else None
 
     def on_cell(index, cell, rows, attacked):
@@ -146,12 +142,7 @@ def run_group_task(group, cells, keys, embed_metrics, attack_metrics, store_root
             except OSError:  # a worker that cannot reach the output folder: the parent stores the rows
                 pass
 
-    if embedding is None:
-        embedding = embed_group(group, embed_metrics)
-        if gdir is not None and embedding.watermarked is not None:
-            _save_embedding(gdir, embedding)
-    else:
-        embedding = _held(group, embedding)
+    embedding = embed_task(group, embed_metrics, mesh_dir) if embedding is None else _held(group, embedding)
     return run_cells(group, cells, embedding, attack_metrics,
                      on_cell=on_cell if (store is not None or gdir is not None) else None)
 
@@ -210,8 +201,8 @@ class _Driver:
             if self.chunks[t] is None:
                 pending[submit(run_group_task, *args[:7], self.threads)] = (t, None)
             else:
-                group, _, keys, embed_metrics = args[:4]
-                embedding = submit(embed_task, group, embed_metrics, args[6], keys, self.threads)
+                group, embed_metrics = args[0], args[3]
+                embedding = submit(embed_task, group, embed_metrics, args[6], self.threads)
                 if self.chain:  # the chunks get the future: the worker holding it shares one embedding
                     self._submit_chunks(t, embedding, submit, pending, chunks)
                 else:

@@ -35,6 +35,7 @@ import numpy as np
 
 from watermark.errors import ConfigError
 
+from .report import write_table
 from .results import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -98,19 +99,13 @@ def _run_sweep(cfg, cfg_path: Path, text: str, out: Path, jobs: int, progress: b
     written."""
     from .report import write_report
     from .results import write_csv, write_manifest
-    from .runner import _model, execute, make_plan
+    from .runner import execute, make_plan
 
     plan = make_plan(cfg, cfg_path if base is None else base / cfg_path.name)
-    models = {}
-    for g in plan.groups:
-        if g.model not in models:
-            m = _model(g.model_path)
-            models[g.model] = {"path": g.model_path, "n_vertices": m.n_vertices, "n_faces": m.n_faces,
-                               "sha256": m.sha256}
     rows = execute(plan, cfg, jobs, progress=progress)
     write_csv(rows, out / "results.csv")
     n_err = sum(r.get("status") != "ok" for r in rows)
-    write_manifest(out / "manifest.json", cfg.model_dump(mode="json"), text, cfg_path, models,
+    write_manifest(out / "manifest.json", cfg.model_dump(mode="json"), text, cfg_path, plan.models,
                    {"cells": len(rows), "errors": n_err, "embeddings": len(plan.groups)})
     written = [out / "results.csv", out / "manifest.json"] + write_report(out / "results.csv", out, plots=cfg.plots)
     rows = [r for r in rows if r.get("hypothesis", "h1") == "h1"]  # null-hypothesis rows: `meshmark report`
@@ -216,15 +211,6 @@ def claims_table(rows: list[dict]):
     return pd.DataFrame(out)
 
 
-def _write_table(df, out: Path, stem: str, note: str) -> list[Path]:
-    from .tables import markdown
-
-    csv_p, md_p = out / f"{stem}.csv", out / f"{stem}.md"
-    atomic_write_text(csv_p, df.to_csv(index=False))
-    atomic_write_text(md_p, note + "\n\n" + markdown(df))
-    return [csv_p, md_p]
-
-
 # -- figures ---------------------------------------------------------------------------------------
 def _msdm2_local(reference, other):
     """MSDM2 local map on ``other`` and the global value (``bench.metrics.msdm2``, as ``measure``)."""
@@ -253,12 +239,12 @@ def _caption(title: str, rho: float | None, mrms: float | None, msdm2: float | N
 
 def _figure(path: Path, title: str, rows: list[list[dict]], size_in: float) -> Path:
     """Panels (image, caption, optional heat scale) in rows; one colour bar per heat row."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
+
+    from .plots import pyplot
+
+    plt = pyplot()
 
     n_cols = max(len(r) for r in rows)
     fig, axes = plt.subplots(len(rows), n_cols, figsize=(size_in * n_cols + 0.8, (size_in + 0.5) * len(rows) + 0.3),
@@ -345,8 +331,10 @@ def _embedded(model_path: str, key: int, setting: tuple[str, str, str], embed_mr
     method = get_method(name)
     wm, rec = method.embed(original, key, **json.loads(params_json))
     res = method.extract(wm, rec, original)
-    local, msdm2 = _msdm2_local(original, wm)
-    mrms = embed_mrms if embed_mrms is not None else _distortion(original, wm)[0]
+    if embed_mrms is None:
+        mrms, msdm2, local = _distortion(original, wm)
+    else:
+        mrms, (local, msdm2) = embed_mrms, _msdm2_local(original, wm)
     return {"label": label, "mesh": wm, "record": rec, "method": method, "rho": res.rho, "p_value": res.p_value,
             "mrms": mrms, "msdm2": msdm2, "local": local, "n_selected": len(rec["selected"]),
             "n_symbols": res.n_watermarked}
@@ -446,10 +434,10 @@ def run_paper(config: str | Path | None = None, out: str | Path = "results/paper
     log(f"sweep: {len(rows)} cells in {time.perf_counter() - t0:.0f} s")
     note = (f"Table 1 of the paper beside ours: rho mean [min] over {cfg.keys} key(s) and the trials; "
             f"config {cfg_path.name}{' (quick)' if quick else ''}.")
-    written += _write_table(table1(rows), out, "table1", note)
-    written += _write_table(claims_table(rows), out, "robustness_vs_paper",
-                            "Sec. 3.2-3.3 claims of the paper beside ours: rho mean [min]; det = share of "
-                            "cells with rho > threshold and p < 1e-6.")
+    written += write_table(table1(rows), out, "table1", note=note)
+    written += write_table(claims_table(rows), out, "robustness_vs_paper",
+                           note="Sec. 3.2-3.3 claims of the paper beside ours: rho mean [min]; det = share of "
+                                "cells with rho > threshold and p < 1e-6.")
     figs, numbers = _figures(cfg, plan, rows, out, quick, jobs or cfg.workers, log)
     written += figs
     p = out / "figures.csv"
@@ -528,10 +516,10 @@ def run_ablation(config: str | Path | None = None, out: str | Path = "results/ab
     check_output_dir(out)
     t0 = time.perf_counter()
     rows, _, written = _run_sweep(cfg, cfg_path, text, out, jobs or cfg.workers, progress)
-    written += _write_table(ablation_table(rows), out, "ablation",
-                            f"Lever ablation, config {cfg_path.name} ({ABLATION_KEYS} keys, {ABLATION_TRIALS} "
-                            f"trials): embedding distortion (mean over keys) and rho mean [min] over keys and "
-                            f"trials; ' p!' marks a p-value above 1e-6.")
+    written += write_table(ablation_table(rows), out, "ablation",
+                           note=f"Lever ablation, config {cfg_path.name} ({ABLATION_KEYS} keys, {ABLATION_TRIALS} "
+                                f"trials): embedding distortion (mean over keys) and rho mean [min] over keys and "
+                                f"trials; ' p!' marks a p-value above 1e-6.")
     if progress:
         print(f"meshmark paper --ablation: {len(rows)} cells, {time.perf_counter() - t0:.0f} s -> {out}",
               file=sys.stderr)

@@ -34,12 +34,30 @@ def _axis_label(attack_name: str, param: str) -> str:
     return f"{param} [{unit}]" if unit else param
 
 
-def plot_results(df: pd.DataFrame, out_dir: Path, formats=("png", "pdf")) -> list[Path]:
+def pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def save_figure(fig, out_dir: Path, stem: str, formats) -> list[Path]:
+    """``out_dir/stem.<fmt>`` for every format (PDFs without a creation date: the same bytes
+    every run), then the figure is closed."""
+    paths = []
+    for fmt in formats:
+        p = out_dir / f"{stem}.{fmt}"
+        fig.savefig(p, dpi=120, metadata={"CreationDate": None} if fmt == "pdf" else None)
+        paths.append(p)
+    pyplot().close(fig)
+    return paths
+
+
+def plot_results(df: pd.DataFrame, out_dir: Path, formats=("png", "pdf")) -> list[Path]:
+    plt = pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     d = df[df["status"] == "ok"].copy()
     if d.empty:
@@ -73,9 +91,5 @@ def plot_results(df: pd.DataFrame, out_dir: Path, formats=("png", "pdf")) -> lis
             ax.grid(alpha=0.3)
         axes[0][-1].legend(fontsize=7, loc="lower left")
         fig.tight_layout()
-        for fmt in formats:
-            p = out_dir / f"robustness_{family}.{fmt}"
-            fig.savefig(p, dpi=120, metadata={"CreationDate": None} if fmt == "pdf" else None)
-            written.append(p)
-        plt.close(fig)
+        written += save_figure(fig, out_dir, f"robustness_{family}", formats)
     return written

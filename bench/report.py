@@ -166,10 +166,9 @@ def winners(table: pd.DataFrame, which: dict[str, str]) -> pd.Series:
 
 # -- plots ----------------------------------------------------------------------------------------
 def plot_roc(d: pd.DataFrame, out_dir: Path, formats=("png",)) -> list[Path]:
-    import matplotlib
+    from .plots import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     curves = stats.roc_curves(d)
     if not curves:
@@ -196,20 +195,15 @@ def plot_roc(d: pd.DataFrame, out_dir: Path, formats=("png",)) -> list[Path]:
             ax.legend(fontsize=6, loc="lower right")
         fig.suptitle(f"ROC of rho, {family}", fontsize=10)
         fig.tight_layout()
-        for fmt in formats:
-            p = out_dir / f"roc_{family}.{fmt}"
-            fig.savefig(p, dpi=120, metadata={"CreationDate": None} if fmt == "pdf" else None)
-            written.append(p)
-        plt.close(fig)
+        written += save_figure(fig, out_dir, f"roc_{family}", formats)
     return written
 
 
 def plot_distortion_scatter(d: pd.DataFrame, out_dir: Path, formats=("png",)) -> list[Path]:
     """rho against the attacked mesh's d_MRMS (vs the watermarked mesh), geometry attacks, H1 rows."""
-    import matplotlib
+    from .plots import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     h1 = d[(d["hypothesis"] == stats.H1) & (d["status"] == "ok") & d["attack_family"].isin(GEOMETRY_FAMILIES)]
     x = 100 * pd.to_numeric(h1.get("attack_mrms", pd.Series(index=h1.index, dtype=float)), errors="coerce")
@@ -241,19 +235,15 @@ def plot_distortion_scatter(d: pd.DataFrame, out_dir: Path, formats=("png",)) ->
     ax.set_title(f"robustness against distortion (geometry attacks, H1 rows){dropped}", fontsize=9)
     ax.legend(fontsize=7, loc="lower left")
     fig.tight_layout()
-    written = []
-    for fmt in formats:
-        p = out_dir / f"robustness_vs_distortion.{fmt}"
-        fig.savefig(p, dpi=120, metadata={"CreationDate": None} if fmt == "pdf" else None)
-        written.append(p)
-    plt.close(fig)
-    return written
+    return save_figure(fig, out_dir, "robustness_vs_distortion", formats)
 
 
 # -- the report -----------------------------------------------------------------------------------
-def _write_table(table: pd.DataFrame, out_dir: Path, name: str, floatfmt="{:.4g}") -> list[Path]:
+def write_table(table: pd.DataFrame, out_dir: Path, name: str, floatfmt="{:.4g}", note: str | None = None) -> list[Path]:
+    """``name.csv`` and ``name.md`` (the Markdown after ``note``, when given) in ``out_dir``."""
+    md = markdown(table, floatfmt)
     paths = []
-    for suffix, text in ((".csv", table.to_csv(index=False)), (".md", markdown(table, floatfmt))):
+    for suffix, text in ((".csv", table.to_csv(index=False)), (".md", md if note is None else f"{note}\n\n{md}")):
         p = out_dir / f"{name}{suffix}"
         atomic_write_text(p, text)
         paths.append(p)
@@ -273,16 +263,16 @@ def write_report(results_csv: Path, out_dir: Path, plots: bool = True) -> list[P
                     f"(left out of every table).\n")
 
     base = baseline(d)
-    written += _write_table(base, out_dir, "baseline")
+    written += write_table(base, out_dir, "baseline")
     sections += ["## Baseline: capacity, cost, embedding distortion\n",
                  "Means over keys. d_MRMS and Hausdorff in % of the bounding-box diagonal; times in seconds "
                  "(extraction: mean over the H1 extractions).\n", markdown(base)]
 
     rob, which = robustness(d)
     rob_md = rob.assign(best=winners(rob, which))
-    written += _write_table(rob_md, out_dir, "robustness", "{:.3f}")
+    written += write_table(rob_md, out_dir, "robustness", "{:.3f}")
     rob_rho, _ = robustness(d, score="rho")
-    written += _write_table(rob_rho, out_dir, "robustness_rho", "{:.3f}")
+    written += write_table(rob_rho, out_dir, "robustness_rho", "{:.3f}")
     sections += ["## Robustness (Wang et al. 2010 layout)\n",
                  "Mean over keys and trials of the H1 rows: BER for a setting with a payload, rho for a zero-bit one "
                  "(column header). `best`: lowest BER per model (ties within 1e-8 named `tie`). The last row "
@@ -299,7 +289,7 @@ def write_report(results_csv: Path, out_dir: Path, plots: bool = True) -> list[P
         au = stats.auc_table(d)
         for name, t in (("detection_fpr", fp), ("detection_thresholds", thr), ("detection_tpr", tpr),
                         ("detection_auc", au)):
-            written += _write_table(t, out_dir, name)
+            written += write_table(t, out_dir, name)
         sections += ["## Detection statistics\n",
                      "H0 rows: `h0_unwatermarked` (the same attack, same seed, on the unwatermarked original) and "
                      "`h0_wrong_key` (the attacked watermarked mesh read with a wrong key). Null rows of one key are "

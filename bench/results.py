@@ -55,12 +55,16 @@ def atomic_write(path: str | os.PathLike, data: str | bytes, mode: int | None = 
 atomic_write_text = atomic_write
 
 
+def encode_rows(rows: list[dict], columns=COLUMNS) -> list[list[str]]:
+    """Every row as its CSV cells' text (``format_value`` of each column)."""
+    return [[format_value(r.get(c)) for c in columns] for r in rows]
+
+
 def rows_to_csv(rows: list[dict], columns=COLUMNS) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(columns)
-    for r in rows:
-        w.writerow([format_value(r.get(c)) for c in columns])
+    w.writerows(encode_rows(rows, columns))
     return buf.getvalue()
 
 

@@ -42,7 +42,6 @@ COLUMNS = [
     "strength", "calib_target", "calib_reached", "calib_evaluations",
 ]
 H1, H0_UNWATERMARKED, H0_WRONG_KEY = "h1", "h0_unwatermarked", "h0_wrong_key"
-HYPOTHESES = (H1, H0_UNWATERMARKED, H0_WRONG_KEY)
 TIMING_COLUMNS = ("t_embed_s", "t_attack_s", "t_extract_s")
 
 
@@ -59,6 +58,11 @@ class Group:
     null_unwatermarked: bool = False  # null runs: attack and extract the unwatermarked original too
     null_metrics: bool = False  # null runs: measure attack_metrics on the unwatermarked rows too
     calibrate: dict | None = None  # strength calibration (bench.calibrate): metric, target, param, tolerance
+
+    def columns(self) -> dict:
+        """The CSV columns every row of the group shares (before its embedding adds its own)."""
+        return {"model": self.model, "method": self.method, "method_label": self.method_label,
+                "method_params": stable_json(self.method_params), "key": self.key}
 
     def row_specs(self) -> list[tuple[str, int]]:
         """(hypothesis, key used for extraction) of the rows of one cell, in CSV order."""
@@ -78,8 +82,7 @@ class Cell:
 @dataclass
 class Plan:
     groups: list[Group]
-    cells: list[Cell]  # the same attack cells for every group of a model
-    cells_by_model: dict[str, list[Cell]]
+    cells_by_model: dict[str, list[Cell]]  # the same attack cells for every group of a model
     models: dict[str, dict] = field(default_factory=dict)  # per model: path, size, sha256, load report
 
     @property
@@ -122,8 +125,7 @@ def make_plan(cfg: SweepConfig, config_path: Path) -> Plan:
                 groups.append(Group(len(groups), model, path, mname, label or mname, params, key,
                                     derive_wrong_keys(cfg, key), cfg.null_runs.unwatermarked,
                                     cfg.null_runs.attack_metrics, calib))
-    all_cells = [c for cs in cells_by_model.values() for c in cs]
-    return Plan(groups, all_cells, cells_by_model, model_reports)
+    return Plan(groups, cells_by_model, model_reports)
 
 
 _MODELS: dict[str, "Mesh"] = {}  # loaded by make_plan; forked workers inherit it
@@ -153,10 +155,7 @@ class Embedding:
 
 def embed_group(group: Group, embed_metrics: list[str]) -> Embedding:
     """Embed (with calibration when the group asks for it) and measure the embedding metrics."""
-    base_row = {
-        "model": group.model, "method": group.method, "method_label": group.method_label,
-        "method_params": stable_json(group.method_params), "key": group.key,
-    }
+    base_row = group.columns()
     try:
         original = _model(group.model_path)
         base_row.update(n_vertices=original.n_vertices, n_faces=original.n_faces)
@@ -231,8 +230,7 @@ def run_cells(group: Group, cells: list[Cell], embedding: Embedding, attack_metr
 
 def error_rows(group: Group, cells: list[Cell], message: str, base_row: dict | None = None) -> list[dict]:
     """One status=error row per cell and hypothesis of a group that could not run."""
-    base = base_row or {"model": group.model, "method": group.method, "method_label": group.method_label,
-                        "method_params": stable_json(group.method_params), "key": group.key}
+    base = base_row or group.columns()
     return [dict(base, **_cell_columns(c), hypothesis=h, extract_key=k, status="error", error=message)
             for c in cells for h, k in group.row_specs()]
 

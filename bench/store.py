@@ -17,7 +17,7 @@ import os
 from functools import lru_cache
 from pathlib import Path
 
-from .results import atomic_write
+from .results import atomic_write, encode_rows
 from .config import stable_json
 
 STORE_FORMAT = 1
@@ -52,15 +52,8 @@ def group_hash(parts: dict) -> str:
 
 def cell_key(group_parts_hash: str, cell) -> str:
     """SHA-256 of the group's dependencies (by their hash) and the cell's attack, level, trial, seed."""
-    parts = {"group": group_parts_hash, "attack": cell.attack, "family": cell.family, "level": cell.level,
-             "trial": int(cell.trial), "seed": int(cell.seed)}
-    return hashlib.sha256(stable_json(parts).encode()).hexdigest()
-
-
-def encode_rows(rows: list[dict], columns) -> list[list[str]]:
-    from .results import format_value
-
-    return [[format_value(r.get(c)) for c in columns] for r in rows]
+    return group_hash({"group": group_parts_hash, "attack": cell.attack, "family": cell.family,
+                       "level": cell.level, "trial": int(cell.trial), "seed": int(cell.seed)})
 
 
 def rows_ok(rows: list[dict]) -> bool:

@@ -2,12 +2,9 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
-
-from .results import atomic_write_text
 
 
 def setting_labels(df: pd.DataFrame) -> pd.Series:
@@ -42,19 +39,3 @@ def markdown(df: pd.DataFrame, floatfmt: str = "{:.4g}") -> str:
                 cells.append(str(v))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
-
-
-def write_tables(df: pd.DataFrame, out_dir: Path) -> list[Path]:
-    """The baseline and robustness tables of ``bench.report`` (H1 rows), as CSV and Markdown."""
-    from .report import baseline, prepare, robustness
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    d = prepare(df)
-    rob, _ = robustness(d)
-    written = []
-    for name, table, fmt in (("baseline", baseline(d), "{:.4g}"), ("robustness", rob, "{:.3f}")):
-        for suffix, text in ((".csv", table.to_csv(index=False)), (".md", markdown(table, fmt))):
-            p = out_dir / f"{name}{suffix}"
-            atomic_write_text(p, text)
-            written.append(p)
-    return written

@@ -59,7 +59,7 @@ from .errors import MeshmarkError, ParameterError
 from .frame import Frame, compute_frame, frame_of, region_faces
 from .mesh import Mesh
 from .params import Param
-from .topology import local_area, normal_deviation, ring_matrix, ring_mean, two_ring_faces
+from .topology import local_area, normal_deviation, ring_matrix, ring_mean
 
 RECORD_VERSION = 1
 REFINE_STEPS = 3  # point-to-plane steps of align=icp_refine (two reach machine precision on a renumbered copy)
@@ -182,9 +182,8 @@ class AverageNormal(Method):
 
     # -- Sec. 2.1-2.3: everything that depends on the original mesh only -----------------------
     def analyse(self, mesh: Mesh, p: dict) -> dict:
-        faces2 = two_ring_faces(mesh)
-        sin_beta = normal_deviation(mesh, faces2)
-        area = local_area(mesh, faces2)
+        sin_beta = normal_deviation(mesh)
+        area = local_area(mesh)
         if p["region_ids"] is not None:
             region = np.unique(np.asarray(p["region_ids"], dtype=np.int64))
             if region.size < 3 or region.min() < 0 or region.max() >= mesh.n_vertices:

@@ -68,16 +68,9 @@ class Mesh:
     @functools.cached_property
     def face_cross(self) -> np.ndarray:
         """(m, 3) cross products (p1 - p0) x (p2 - p0): twice the area times the unit normal."""
-        # np.cross's arithmetic (c0 = a1 b2 - a2 b1, ...), the same bits, without its copies
         v, f = self.vertices, self.faces
         p0 = v[f[:, 0]]
-        a0, a1, a2 = (v[f[:, 1]] - p0).T
-        b0, b1, b2 = (v[f[:, 2]] - p0).T
-        out = np.empty((self.n_faces, 3))
-        np.subtract(a1 * b2, a2 * b1, out=out[:, 0])
-        np.subtract(a2 * b0, a0 * b2, out=out[:, 1])
-        np.subtract(a0 * b1, a1 * b0, out=out[:, 2])
-        return out
+        return cross_rows(v[f[:, 1]] - p0, v[f[:, 2]] - p0)
 
     @functools.cached_property
     def face_areas(self) -> np.ndarray:
@@ -86,9 +79,7 @@ class Mesh:
     @functools.cached_property
     def face_normals(self) -> np.ndarray:
         """Unit face normals; a degenerate face gets the zero vector (never NaN)."""
-        c = self.face_cross
-        n = np.linalg.norm(c, axis=1, keepdims=True)
-        return np.divide(c, n, out=np.zeros_like(c), where=n > 0)
+        return unit_rows(self.face_cross)
 
     @functools.cached_property
     def bounds(self) -> np.ndarray:
@@ -168,6 +159,24 @@ class Mesh:
         import trimesh
 
         return trimesh.Trimesh(self.vertices.copy(), self.faces.copy(), process=False)
+
+
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (n, 3) arrays with ``np.cross``'s arithmetic (c0 = a1 b2 - a2 b1,
+    ...; the same bits), without its copies."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    np.subtract(a1 * b2, a2 * b1, out=out[:, 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[:, 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[:, 2])
+    return out
+
+
+def unit_rows(s: np.ndarray) -> np.ndarray:
+    """Each row divided by its length; a zero row stays zero (never NaN)."""
+    n = np.linalg.norm(s, axis=1, keepdims=True)
+    return np.divide(s, n, out=np.zeros_like(s), where=n > 0)
 
 
 def validate_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh") -> None:
@@ -707,6 +716,13 @@ def _drop_unused(vertices: np.ndarray, faces: np.ndarray, used: np.ndarray):
     return vertices[used], remap[faces]
 
 
+def drop_unreferenced(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Remove vertices that no face uses, renumbering the faces (order of the rest kept)."""
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces.ravel()] = True
+    return (vertices, faces) if used.all() else _drop_unused(vertices, faces, used)
+
+
 def describe_mesh(mesh: Mesh) -> list[str]:
     """Facts about an accepted mesh that loading leaves as they are (the report's ``notes``).
 
@@ -777,7 +793,7 @@ def save_mesh(mesh: Mesh, path: str | os.PathLike) -> Path:
         if suffix in (".off", ".obj"):
             _write_text_mesh(mesh, tmp, suffix)
         else:
-            tm = trimesh.Trimesh(mesh.vertices.copy(), mesh.faces.copy(), process=False)
+            tm = mesh.to_trimesh()
             data = tm.export(file_type=suffix.lstrip("."))
             tmp.write_bytes(data if isinstance(data, bytes) else data.encode())
         os.replace(tmp, path)

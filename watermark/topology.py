@@ -23,13 +23,15 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .mesh import Mesh
+from .mesh import Mesh, cross_rows, unit_rows
 
 #: key of the per-mesh cache in the Mesh's ``__dict__`` (where ``functools.cached_property`` keeps its values)
 _CACHE = "_topology_cache"
 
 
-def _cached(mesh: Mesh, key, build, freeze=None):
+def cached(mesh: Mesh, key, build, freeze=None):
+    """``build()`` once per ``mesh`` and ``key``, kept on the mesh (dropped with it, and not pickled:
+    ``Mesh.__reduce__``); ``freeze`` marks the value read-only (default: a canonical CSR matrix)."""
     cache = mesh.__dict__.setdefault(_CACHE, {})
     if key not in cache:
         cache[key] = (freeze or _frozen)(build())
@@ -37,7 +39,8 @@ def _cached(mesh: Mesh, key, build, freeze=None):
 
 
 def clear_cache(mesh: Mesh) -> None:
-    """Drop the neighbourhood matrices cached on ``mesh`` (memory: about 0.3 GB per million vertices)."""
+    """Drop everything ``cached`` on ``mesh``: the neighbourhood matrices (about 0.3 GB per million
+    vertices), the Metro samples and AABB tree of ``bench.metrics.distance``."""
     mesh.__dict__.pop(_CACHE, None)
 
 
@@ -66,7 +69,7 @@ def ring_matrix(mesh: Mesh, k: int) -> sp.csr_matrix:
     Sorted column indices; cached on the mesh by ``k``.
     """
     k = max(int(k), 0)
-    return _cached(mesh, ("ring", k), lambda: _ring_matrix(mesh, k))
+    return cached(mesh, ("ring", k), lambda: _ring_matrix(mesh, k))
 
 
 def _ring_matrix(mesh: Mesh, k: int) -> sp.csr_matrix:
@@ -87,7 +90,7 @@ def two_ring_faces(mesh: Mesh) -> sp.csr_matrix:
 
     Sorted face indices; cached on the mesh.
     """
-    return _cached(mesh, "two_ring_faces", lambda: _two_ring_faces(mesh))
+    return cached(mesh, "two_ring_faces", lambda: _two_ring_faces(mesh))
 
 
 def _two_ring_faces(mesh: Mesh) -> sp.csr_matrix:
@@ -118,25 +121,9 @@ def _row_counts(f: sp.csr_matrix) -> np.ndarray:
     return np.asarray(f.sum(axis=1)).ravel()
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.cross`` of (n, 3) arrays with its arithmetic (c0 = a1 b2 - a2 b1, ...), without its copies."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    np.subtract(a1 * b2, a2 * b1, out=out[:, 0])
-    np.subtract(a2 * b0, a0 * b2, out=out[:, 1])
-    np.subtract(a0 * b1, a1 * b0, out=out[:, 2])
-    return out
-
-
-def _normalised(s: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(s, axis=1, keepdims=True)
-    return np.divide(s, n, out=np.zeros_like(s), where=n > 0)
-
-
 def mean_normal(face_sets: sp.csr_matrix, face_normals: np.ndarray) -> np.ndarray:
     """Unit mean of the unit face normals over each row's face set (zero vector when it vanishes)."""
-    return _normalised(_as_float(face_sets) @ face_normals)
+    return unit_rows(_as_float(face_sets) @ face_normals)
 
 
 def _two_ring_sums(mesh: Mesh) -> dict:
@@ -159,37 +146,24 @@ def _two_ring_sums(mesh: Mesh) -> dict:
             a.setflags(write=False)
         return sums
 
-    return _cached(mesh, "two_ring_sums", build, freeze=lambda d: d)
+    return cached(mesh, "two_ring_sums", build, freeze=lambda d: d)
 
 
-def _own_faces2(mesh: Mesh, faces2) -> bool:
-    """True when ``faces2`` is this mesh's (cached) 2-ring face matrix, or None (meaning it)."""
-    return faces2 is None or mesh.__dict__.get(_CACHE, {}).get("two_ring_faces") is faces2
-
-
-def local_area(mesh: Mesh, faces2: sp.csr_matrix | None = None) -> np.ndarray:
+def local_area(mesh: Mesh) -> np.ndarray:
     """S_i of Eq. 4: mean area of the 2-ring faces of v_i (Eq. 5 read as the triangle area)."""
-    if _own_faces2(mesh, faces2):
-        sums = _two_ring_sums(mesh)
-        total, count = sums["area"], sums["count"]
-    else:
-        f = _as_float(faces2)
-        count = _row_counts(f)
-        total = f @ mesh.face_areas
+    sums = _two_ring_sums(mesh)
+    total, count = sums["area"], sums["count"]
     return np.divide(total, count, out=np.zeros_like(total), where=count > 0)
 
 
-def normal_deviation(mesh: Mesh, faces2: sp.csr_matrix | None = None) -> np.ndarray:
+def normal_deviation(mesh: Mesh) -> np.ndarray:
     """sin(beta_i) of Sec. 2.3: sine of the angle between N1 (1-ring faces) and N2 (2-ring faces).
 
     N1 and N2 are means of unit face normals. Where either mean vanishes the value is 0.
     """
     n1 = mean_normal(mesh.vertex_face_incidence, mesh.face_normals)
-    if _own_faces2(mesh, faces2):
-        n2 = _normalised(_two_ring_sums(mesh)["normal"])
-    else:
-        n2 = mean_normal(faces2, mesh.face_normals)
-    s = np.linalg.norm(_cross(n1, n2), axis=1)
+    n2 = unit_rows(_two_ring_sums(mesh)["normal"])
+    s = np.linalg.norm(cross_rows(n1, n2), axis=1)
     return np.clip(s, 0.0, 1.0)
 
 

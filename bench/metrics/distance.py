@@ -37,11 +37,11 @@ the benchmark resolves; libigl's exact search agrees to that level (``tests/test
 from __future__ import annotations
 
 import math
-import weakref
 
 import numpy as np
 
 from watermark.mesh import Mesh
+from watermark.topology import cached
 
 #: Metro's default density: the sample budget is this many times the larger face count.
 METRO_SAMPLES_PER_FACE = 10.0
@@ -73,7 +73,9 @@ def surface_distance(original: Mesh, other: Mesh, samples_per_face: float = METR
     else:
         n_target = int(samples_per_face * max(original.n_faces, other.n_faces))
         measure = _two_way_distances if engine == "pymeshlab" else _two_way_distances_igl
-        samples = _cached(original, ("samples", n_target), lambda: _read_only(metro_sample_points(original, n_target)))
+        # the reference's samples, kept with it: every cell of a group measures against the same mesh
+        samples = cached(original, ("metro_samples", n_target), lambda: metro_sample_points(original, n_target),
+                         freeze=_read_only)
         fwd, bwd = measure(original, other, samples, metro_sample_points(other, n_target))
     out = {
         "mrms": max(fwd["rms"], bwd["rms"]) / diag,
@@ -136,19 +138,6 @@ def _similar_triangle_samples(corners: np.ndarray, owed: np.ndarray) -> np.ndarr
     return np.concatenate(parts) if parts else np.empty((0, 3))
 
 
-#: Per reference mesh (``surface_distance``'s ``original``): its samples by budget and its AABB
-#: tree. A sweep measures every attacked mesh of a group against the same watermarked mesh, and
-#: every calibration step against the same original; the entries go with the mesh.
-_REFERENCE_CACHE: "weakref.WeakKeyDictionary[Mesh, dict]" = weakref.WeakKeyDictionary()
-
-
-def _cached(mesh: Mesh, key, make):
-    entries = _REFERENCE_CACHE.setdefault(mesh, {})
-    if key not in entries:
-        entries[key] = make()
-    return entries[key]
-
-
 def _read_only(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
@@ -169,16 +158,15 @@ def _two_way_distances_igl(a: Mesh, b: Mesh, samples_a: np.ndarray, samples_b: n
     ``igl.point_mesh_squared_distance`` builds on every call, so the same distances, bit for bit)."""
     import igl
 
-    out = []
-    for samples, target in ((samples_a, b), (samples_b, a)):
-        samples = np.ascontiguousarray(samples)
-        if target is a:
-            d2, _, _ = _cached(a, "aabb", lambda: _aabb(a)).squared_distance(a.vertices, a.faces, samples)
-        else:
-            d2, _, _ = igl.point_mesh_squared_distance(samples, target.vertices, target.faces)
-        d = np.sqrt(np.maximum(d2, 0.0))
-        out.append({"rms": float(np.sqrt(np.mean(d2))), "max": float(d.max()), "mean": float(d.mean())})
-    return out[0], out[1]
+    fwd, _, _ = igl.point_mesh_squared_distance(samples_a, b.vertices, b.faces)
+    tree = cached(a, "metro_aabb", lambda: _aabb(a), freeze=lambda t: t)
+    bwd, _, _ = tree.squared_distance(a.vertices, a.faces, samples_b)
+    return _stats(fwd), _stats(bwd)
+
+
+def _stats(d2: np.ndarray) -> dict:
+    d = np.sqrt(np.maximum(d2, 0.0))
+    return {"rms": float(np.sqrt(np.mean(d2))), "max": float(d.max()), "mean": float(d.mean())}
 
 
 def _two_way_distances(a: Mesh, b: Mesh, samples_a: np.ndarray, samples_b: np.ndarray) -> tuple[dict, dict]:
