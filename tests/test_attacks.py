@@ -8,7 +8,7 @@ import trimesh
 
 from attacks import apply_attack, get_attack, list_attacks, validate_attack_params
 from watermark.errors import MeshmarkError, ParameterError
-from watermark.mesh import Mesh
+from watermark.mesh import Mesh, drop_unreferenced
 
 EXPECTED = {
     "none": "identity",
@@ -60,11 +60,7 @@ def open_cap():
     """An icosphere with the cap z > 0.5 removed: one boundary loop."""
     s = trimesh.creation.icosphere(subdivisions=3)
     keep = s.vertices[s.faces][:, :, 2].mean(axis=1) <= 0.5
-    faces = s.faces[keep]
-    used = np.unique(faces)
-    remap = np.full(len(s.vertices), -1)
-    remap[used] = np.arange(len(used))
-    m = Mesh(s.vertices[used], remap[faces], "cap")
+    m = Mesh(*drop_unreferenced(s.vertices, s.faces[keep]), "cap")
     assert m.boundary_vertices.sum() > 10
     return m
 

@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from attacks import apply_attack
-from watermark.mesh import Mesh
+from watermark.mesh import Mesh, drop_unreferenced
 
 
 def _octahedron() -> Mesh:
@@ -38,11 +38,7 @@ def icosahedron():
 def open_cap():
     s = trimesh.creation.icosphere(subdivisions=2)
     keep = s.vertices[s.faces][:, :, 2].mean(axis=1) <= 0.5
-    faces = s.faces[keep]
-    used = np.unique(faces)
-    remap = np.full(len(s.vertices), -1)
-    remap[used] = np.arange(len(used))
-    return Mesh(s.vertices[used], remap[faces], "cap")
+    return Mesh(*drop_unreferenced(s.vertices, s.faces[keep]), "cap")
 
 
 def _directed_edges(m: Mesh) -> np.ndarray:
