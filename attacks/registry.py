@@ -6,6 +6,11 @@ parameters). Adding an attack means writing one function and decorating it with
 ``@attack(name, params=(Param(...), ...), doc=...)``; ``apply_attack`` validates the parameters
 against the declaration, seeds the generator and checks the result.
 
+The registry is filled by the one loader of ``watermark.plugins``: every module of the
+``meshmark.attacks`` entry-point group (the built-in families, declared in meshmark's
+``pyproject.toml``, and any plugin's) is imported once, and its ``@attack`` declarations register
+with their origin (``meshmark attacks`` prints it).
+
 A declaration checks one parameter at a time. An attack whose parameters constrain each other
 (give at most one of two, a nested list of attack steps) also passes ``check``: a function
 ``check(params, where) -> params`` run after the per-parameter checks, both by
@@ -22,6 +27,7 @@ import numpy as np
 from watermark.errors import MeshmarkError, ParameterError
 from watermark.mesh import Mesh
 from watermark.params import Param, closest_name, validate_params
+from watermark.plugins import ATTACK_GROUP, Origin, check_unique, current_origin, load_group
 
 
 @dataclass(frozen=True)
@@ -33,6 +39,7 @@ class Attack:
     family: str
     random: bool
     check: Callable[[dict, str], dict] | None = None
+    origin: Origin | None = None
 
 
 ATTACKS: dict[str, Attack] = {}
@@ -52,21 +59,23 @@ def attack(
     """
 
     def deco(func):
-        if name in ATTACKS:
-            raise ValueError(f"attack {name!r} registered twice")
-        doc = (func.__doc__ or "").strip()
-        ATTACKS[name] = Attack(name, func, tuple(params), doc, family or name, random, check)
+        origin = current_origin(func.__module__)
+        old = ATTACKS.get(name)
+        if check_unique("attack", name, func, origin, old.func if old else None, old.origin if old else None):
+            doc = (func.__doc__ or "").strip()
+            ATTACKS[name] = Attack(name, func, tuple(params), doc, family or name, random, check, origin)
         return func
 
     return deco
 
 
-def _load_builtins() -> None:
-    from . import library  # noqa: F401  (registers the built-in attacks)
+def load_attacks() -> None:
+    """Import every attack module of the ``meshmark.attacks`` entry points (built-ins and plugins)."""
+    load_group(ATTACK_GROUP)
 
 
 def get_attack(name: str) -> Attack:
-    _load_builtins()
+    load_attacks()
     if name not in ATTACKS:
         raise ParameterError(
             f"unknown attack {name!r}{closest_name(name, list(ATTACKS))}; known: {', '.join(sorted(ATTACKS))}"
@@ -75,7 +84,7 @@ def get_attack(name: str) -> Attack:
 
 
 def list_attacks() -> list[Attack]:
-    _load_builtins()
+    load_attacks()
     return [ATTACKS[k] for k in sorted(ATTACKS)]
 
 

@@ -1,0 +1,29 @@
+"""meshmark's benchmark harness. The public API (``bench.api``; README, "Python API"):
+
+- ``run_sweep(config, out=None, jobs=None, progress=False, **options) -> pandas.DataFrame`` and
+  ``run(...) -> SweepResult``: a sweep from a YAML path, a mapping or a ``SweepConfig``;
+- ``write_report(results_csv, out, plots=True)``, ``read_results(results_csv)``: the report of
+  any results CSV (Wang et al. 2010 tables, detection statistics, plots);
+- ``write_attack_set(config, {model: path}, out)``, ``score(index_csv, detections_csv, out, payload)``:
+  the offline protocol.
+
+Names are imported on first use, so ``import bench`` (and the command line) stays fast.
+"""
+from __future__ import annotations
+
+_API = {
+    "run_sweep": "api", "run": "api", "SweepResult": "api",
+    "write_report": "report", "read_results": "results",
+    "load_config": "config", "load_sweep_config": "config",
+    "write_attack_set": "offline", "score": "offline",
+}
+
+__all__ = sorted(_API)
+
+
+def __getattr__(name: str):
+    if name in _API:
+        import importlib
+
+        return getattr(importlib.import_module(f"{__name__}.{_API[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -2,110 +2,38 @@
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
-import time
 from pathlib import Path
 
 from watermark.errors import ConfigError, MeshmarkError
 
 
-def _write_record(path: Path, record: dict) -> None:
-    """The record holds the stego-key and payload: owner-only permissions, atomic write."""
-    from .results import atomic_write
-    from .config import stable_json
-
-    atomic_write(path, json.dumps(json.loads(stable_json(record)), indent=1) + "\n", mode=0o600)
-
-
-def _read_record(path: str) -> dict:
-    try:
-        with open(path) as fh:
-            rec = json.load(fh)
-    except OSError as exc:
-        raise MeshmarkError(f"{path}: cannot read record: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise MeshmarkError(f"{path}: record is not valid JSON: {exc.msg} (line {exc.lineno})") from None
-    if not isinstance(rec, dict) or "method" not in rec:
-        raise MeshmarkError(f"{path}: not a meshmark record (no 'method')")
-    return rec
+def _err(line: str) -> None:
+    print(line, file=sys.stderr)
 
 
 def cmd_run(args) -> int:
-    from .config import load_config
-    from .results import atomic_write, git_revision, rows_to_csv, write_manifest
-    from .runner import check_output_dir, execute, make_plan
-    from .store import package_version
+    from .api import run
 
-    cfg_path = Path(args.config)
-    cfg, text = load_config(cfg_path)
-    plan = make_plan(cfg, cfg_path)
-    models = plan.models
-    out = Path(args.out or cfg.output)
-    try:
-        check_output_dir(out)
-    except MeshmarkError as exc:
-        if args.out:
-            raise
-        raise ConfigError(f"{cfg_path}: output: {exc}") from None
-    jobs = args.jobs or cfg.workers
-    scheduler = getattr(args, "scheduler", None)
-    executor = "dask" if scheduler else None
-    print(f"{cfg.name}: {len(plan.groups)} embeddings, {plan.n_cells} cells, {jobs} job(s) -> {out}", file=sys.stderr)
-    t0 = time.perf_counter()
-    rows = execute(plan, cfg, jobs, progress=not args.quiet, out=out, fresh=getattr(args, "fresh", False),
-                   executor=executor, scheduler=scheduler, threads=getattr(args, "threads", None))
-    elapsed = time.perf_counter() - t0
-    stats = execute.last_stats
+    res = run(args.config, out=args.out, jobs=args.jobs, progress=not args.quiet, fresh=args.fresh,
+              scheduler=args.scheduler, threads=args.threads, log=_err)
+    out, rows, stats = res.out, res.rows, res.stats
     if stats.get("reused_cells"):
-        print(f"{stats['reused_cells']} cell(s) already in {out / 'cells'} (--fresh runs them again); "
-              f"ran {stats['run_cells']} cell(s) in {stats['embeddings']} embedding(s)", file=sys.stderr)
-    csv_text = rows_to_csv(rows)
-    report_key = {"results_sha256": hashlib.sha256(csv_text.encode()).hexdigest(), "plots": cfg.plots,
-                  "version": package_version(), "git_revision": git_revision()}
-    current = _current_report(out, report_key) if stats.get("run_cells") == 0 else None
-    if current is None:  # a resumed run that ran nothing and finds its CSV and report in place skips both
-        atomic_write(out / "results.csv", csv_text)
-    n_err = sum(r.get("status") != "ok" for r in rows)
-    summary = {"cells": len(rows), "errors": n_err, "embeddings": len(plan.groups),
-               "reused_cells": stats.get("reused_cells", 0)}
-    if current is not None:
-        report = current
+        _err(f"{stats['reused_cells']} cell(s) already in {out / 'cells'} (--fresh runs them again); "
+             f"ran {stats['run_cells']} cell(s) in {stats['embeddings']} embedding(s)")
+    n_err = res.n_errors
+    if res.unchanged:
+        _err(f"{out / 'results.csv'}: {len(rows)} rows, {n_err} errors; unchanged, and so is its report")
     else:
-        written = _tables_and_plots(out / "results.csv", out, plots=cfg.plots)
-        report = dict(report_key, files=sorted(str(p.relative_to(out)) for p in written))
-    write_manifest(out / "manifest.json", cfg.model_dump(mode="json"), text, cfg_path, models, summary,
-                   report=report)
-    if current is not None:
-        print(f"{out / 'results.csv'}: {len(rows)} rows, {n_err} errors; unchanged, and so is its report", file=sys.stderr)
-    else:
-        print(f"wrote {out / 'results.csv'}: {len(rows)} rows, {n_err} errors, {elapsed:.1f} s", file=sys.stderr)
+        _err(f"wrote {out / 'results.csv'}: {len(rows)} rows, {n_err} errors, {res.elapsed_s:.1f} s")
     if not args.quiet:
         _print_summary(out / "results.csv")
     if n_err:
         first = next(r for r in rows if r.get("status") != "ok")
-        print(f"{n_err} cell(s) failed; first: {first.get('attack')} {first.get('level')}: {first.get('error')}",
-              file=sys.stderr)
+        _err(f"{n_err} cell(s) failed; first: {first.get('attack')} {first.get('level')}: {first.get('error')}")
         return 1
     return 0
-
-
-def _current_report(out: Path, key: dict) -> dict | None:
-    """The manifest's ``report`` entry when ``out`` holds this very CSV and the report made from
-    it (same CSV bytes, plots setting, meshmark version and git revision; every file present),
-    else None."""
-    try:
-        report = json.loads((out / "manifest.json").read_text()).get("report")
-        on_disk = hashlib.sha256((out / "results.csv").read_bytes()).hexdigest()
-    except (OSError, ValueError, AttributeError):  # no manifest or CSV, not JSON, not an object
-        return None
-    if not isinstance(report, dict) or any(report.get(k) != v for k, v in key.items()):
-        return None
-    files = report.get("files")
-    if on_disk != key["results_sha256"] or not isinstance(files, list):
-        return None
-    return report if all((out / f).is_file() for f in files) else None
 
 
 def _tables_and_plots(csv_path: Path, out: Path, plots: bool = True) -> list[Path]:
@@ -155,6 +83,20 @@ def cmd_report(args) -> int:
     out = Path(args.out) if args.out else csv_path.parent / "report"
     for p in write_report(csv_path, out, plots=not args.no_plots):
         print(p)
+    if args.html:  # the leaderboard page of this one run (bench.leaderboard)
+        from .leaderboard import write_leaderboard
+
+        for p in write_leaderboard([csv_path.parent], out, formats=("html",)):
+            print(p)
+    return 0
+
+
+def cmd_leaderboard(args) -> int:
+    """One ranking of every method setting of the run folders, per calibration target (bench.leaderboard)."""
+    from .leaderboard import write_leaderboard
+
+    for p in write_leaderboard(args.dirs, args.out, render=not args.no_render):
+        print(p)
     return 0
 
 
@@ -171,36 +113,47 @@ def cmd_attacks(args) -> int:
 
     for a in list_attacks():
         first = a.doc.splitlines()[0] if a.doc else ""
-        print(f"{a.name}  (family {a.family}{', random' if a.random else ''}): {first}")
+        print(f"{a.name}  (family {a.family}{', random' if a.random else ''}; {a.origin or 'unknown origin'}): {first}")
         print("\n".join(_describe(a.params)))
     return 0
 
 
 def cmd_methods(args) -> int:
-    from watermark.base import METHODS, get_method
+    from watermark.base import list_methods
 
-    get_method("average_normal")  # loads the registry
-    for name in sorted(METHODS):
-        m = METHODS[name]
-        print(f"{name}  ({'blind' if m.blind else 'non-blind'}): {m.summary}")
+    for m, origin in list_methods():
+        blind = "blind: a parameter" if any(p.name == "blind" for p in m.params) else ("blind" if m.blind else "non-blind")
+        print(f"{m.name}  ({blind}; {origin}): {m.summary}")
         print("\n".join(_describe(m.params)))
     return 0
 
 
 def cmd_embed(args) -> int:
-    from watermark.base import get_method
-    from watermark.mesh import load_mesh, save_mesh
+    from watermark.base import check_record, get_method
+    from watermark.mesh import load_mesh, load_mesh_as_given, save_mesh
     from watermark.params import parse_cli_params
+
+    from .results import read_record, write_record
 
     mesh = load_mesh(args.mesh)
     method = get_method(args.method)
     wm, record = method.embed(mesh, args.key, **parse_cli_params(args.param))
+    check_record(record, method.name)
     out = Path(args.out)
     rec_path = Path(args.record) if args.record else out.with_suffix(".json")
     if rec_path.resolve() == out.resolve():
         raise MeshmarkError(f"{out}: the record and the mesh would be the same file")
     save_mesh(wm, out)
-    _write_record(rec_path, record)
+    write_record(rec_path, record)
+    if not args.no_check:  # issue 16: read both files back; a mark that does not read back is no mark
+        from watermark.selfcheck import check_embedding
+
+        try:
+            check_embedding(method, mesh, load_mesh_as_given(out), read_record(rec_path))  # as extract reads it
+        except MeshmarkError:
+            out.unlink(missing_ok=True)
+            rec_path.unlink(missing_ok=True)
+            raise
     print(json.dumps({"mesh": str(out), "record": str(rec_path), "method": method.name,
                       "n_vertices": wm.n_vertices}))
     return 0
@@ -208,11 +161,13 @@ def cmd_embed(args) -> int:
 
 def cmd_extract(args) -> int:
     from watermark.base import get_method
-    from watermark.mesh import load_mesh
+    from watermark.mesh import load_mesh, load_mesh_as_given
 
-    record = _read_record(args.record)
+    from .results import read_record
+
+    record = read_record(args.record)
     method = get_method(record["method"])
-    tested = load_mesh(args.tested)
+    tested = load_mesh_as_given(args.tested)  # the tested file exactly as an attack or a tool left it
     original = load_mesh(args.original) if args.original else None
     res = method.extract(tested, record, original)
     print(json.dumps(res.to_dict()))
@@ -232,11 +187,12 @@ def cmd_attack(args) -> int:
 
 
 def cmd_distortion(args) -> int:
-    from watermark.mesh import load_mesh
+    from watermark.mesh import load_mesh_as_given
 
     from .metrics import measure
 
-    a, b = load_mesh(args.original), load_mesh(args.other)
+    # metrics measure the files as given (as Metro and MEPP2 read them): no repair
+    a, b = load_mesh_as_given(args.original), load_mesh_as_given(args.other)
     values = measure(["mrms", "hausdorff"], a, b)
     if args.msdm2 or args.local_ply:
         from .metrics.msdm2 import msdm2
@@ -249,6 +205,30 @@ def cmd_distortion(args) -> int:
             write_scalar_ply(b, res["local_x"], args.local_ply, name="msdm2")
             values["local_ply"] = str(args.local_ply)
     print(json.dumps(values))
+    return 0
+
+
+def cmd_attack_set(args) -> int:
+    from .offline import parse_watermarked, write_attack_set
+
+    rows = write_attack_set(args.config, parse_watermarked(args.watermarked), args.out, mesh_format=args.format,
+                            progress=None if args.quiet else _err)
+    n_err = sum(r["status"] != "ok" for r in rows)
+    _err(f"wrote {Path(args.out) / 'index.csv'}: {len(rows)} attacked meshes, {n_err} errors")
+    return 1 if n_err else 0
+
+
+def cmd_score(args) -> int:
+    from .offline import score
+
+    rows = score(args.index, args.detections, args.out, payload=args.payload, threshold=args.threshold,
+                 method_label=args.label, key=args.key, plots=not args.no_plots)
+    n_err = sum(r["status"] != "ok" for r in rows)
+    _err(f"wrote {Path(args.out) / 'results.csv'}: {len(rows)} rows, {n_err} errors")
+    if n_err:
+        first = next(r for r in rows if r["status"] != "ok")
+        _err(f"{n_err} row(s) failed; first: {first['attack']} {first['level']}: {first['error']}")
+        return 1
     return 0
 
 
@@ -291,25 +271,31 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask scheduler (implies executor dask)")
     r.set_defaults(func=cmd_run)
 
-    sub.add_parser("attacks", help="list attacks, parameters and units").set_defaults(func=cmd_attacks)
-    sub.add_parser("methods", help="list methods and parameters").set_defaults(func=cmd_methods)
+    plugin = argparse.ArgumentParser(add_help=False)
+    plugin.add_argument("--plugin", action="append", metavar="MODULE|FILE.py",
+                        help="import a plugin first (a module, or a .py file): its methods and attacks "
+                             "become available; repeatable (docs/plugins.md)")
+    sub.add_parser("attacks", parents=[plugin], help="list attacks, parameters and units").set_defaults(func=cmd_attacks)
+    sub.add_parser("methods", parents=[plugin], help="list methods and parameters").set_defaults(func=cmd_methods)
 
-    e = sub.add_parser("embed", help="watermark a mesh; writes the mesh and its record")
+    e = sub.add_parser("embed", parents=[plugin], help="watermark a mesh; writes the mesh and its record")
     e.add_argument("mesh", help="path or built-in name (pymeshlab:bunny)")
     e.add_argument("--method", required=True)
     e.add_argument("--key", type=int, required=True)
     e.add_argument("--out", required=True)
     e.add_argument("--record", help="record path (default: OUT with .json)")
     e.add_argument("--param", action="append", metavar="K=V")
+    e.add_argument("--no-check", action="store_true",
+                   help="skip the self-check (extract from the written file, require rho = 1, BER 0)")
     e.set_defaults(func=cmd_embed)
 
-    x = sub.add_parser("extract", help="extract from a tested mesh; prints one JSON object")
+    x = sub.add_parser("extract", parents=[plugin], help="extract from a tested mesh; prints one JSON object")
     x.add_argument("tested")
     x.add_argument("--record", required=True)
     x.add_argument("--original", help="original mesh (non-blind methods)")
     x.set_defaults(func=cmd_extract)
 
-    a = sub.add_parser("attack", help="apply one attack to a mesh")
+    a = sub.add_parser("attack", parents=[plugin], help="apply one attack to a mesh")
     a.add_argument("mesh")
     a.add_argument("name")
     a.add_argument("--seed", type=int, default=0)
@@ -343,7 +329,38 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("dir", metavar="DIR", help="output folder of `meshmark run` (holding results.csv), or the CSV")
     rp.add_argument("--out", help="report folder (default: DIR/report)")
     rp.add_argument("--no-plots", action="store_true", help="tables only")
+    rp.add_argument("--html", action="store_true", help="also OUT/leaderboard.html, the leaderboard page of this run")
     rp.set_defaults(func=cmd_report)
+
+    lb = sub.add_parser("leaderboard", help="rank every method setting of run folders per calibration target; "
+                                            "writes leaderboard.html, .tex and .md")
+    lb.add_argument("dirs", nargs="+", metavar="DIR", help="output folders of `meshmark run` (or their results.csv)")
+    lb.add_argument("--out", required=True, help="folder for leaderboard.html, leaderboard.tex, leaderboard.md")
+    lb.add_argument("--no-render", action="store_true", help="no renderings of the watermarked models (no re-embedding)")
+    lb.set_defaults(func=cmd_leaderboard)
+
+    ats = sub.add_parser("attack-set", help="offline protocol: write every attacked mesh of a config's attacks "
+                                             "for watermarked meshes, with SET/index.csv")
+    ats.add_argument("config")
+    ats.add_argument("--watermarked", action="append", required=True, metavar="NAME=PATH",
+                     help="a watermarked mesh for model NAME (as written under the config's models:); repeatable")
+    ats.add_argument("--out", required=True, metavar="SET")
+    ats.add_argument("--format", default="ply", choices=("ply", "off", "obj", "stl"),
+                     help="file format of the attacked meshes (full precision; STL is float32)")
+    ats.add_argument("--quiet", action="store_true")
+    ats.set_defaults(func=cmd_attack_set)
+
+    sc = sub.add_parser("score", help="offline protocol: score a detections CSV (id, bits or rho) against an "
+                                      "attack set; writes results.csv and the report")
+    sc.add_argument("index", metavar="SET/index.csv")
+    sc.add_argument("detections", metavar="DETECTIONS.csv")
+    sc.add_argument("--payload", metavar="BITS", help="the embedded bits as a 0/1 string (for detections with bits)")
+    sc.add_argument("--out", required=True)
+    sc.add_argument("--threshold", type=float, default=0.5, help="detected when rho > threshold (0.5)")
+    sc.add_argument("--label", default="offline", help="the method setting's name in the tables (offline)")
+    sc.add_argument("--key", type=int, help="the stego-key, recorded in the key column")
+    sc.add_argument("--no-plots", action="store_true")
+    sc.set_defaults(func=cmd_score)
 
     pp = sub.add_parser("paper", help="regenerate the seed paper's Figures 2-5 and Table 1 (or the lever ablation)")
     pp.add_argument("--config", help="sweep config (default: configs/paper.yaml; --ablation: configs/paper-beat.yaml)")
@@ -356,9 +373,34 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line_warning(message, category, filename, lineno, line=None) -> str:
+    text = str(message)
+    return (text if text.startswith("meshmark") else f"meshmark: warning: {text}") + "\n"
+
+
+def _terminate(signum, frame):
+    from .sweep import Interrupted
+
+    raise Interrupted(signum)
+
+
 def main(argv=None) -> int:
+    import signal
+    import warnings
+
+    from .sweep import Interrupted
+
+    warnings.formatwarning = _one_line_warning  # a warning is one line on stderr, like an error
     args = build_parser().parse_args(argv)
+    import threading
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None  # SIGTERM stops a run as Ctrl-C does
     try:
+        if getattr(args, "plugin", None):
+            from watermark.plugins import ensure_plugins, plugin_sources
+
+            ensure_plugins(plugin_sources(args.plugin, Path.cwd(), where="--plugin"), where="--plugin")
         return args.func(args)
     except MeshmarkError as exc:
         print(f"meshmark: error: {exc}", file=sys.stderr)
@@ -367,9 +409,19 @@ def main(argv=None) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"meshmark: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("meshmark: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the workers are stopped, finished cells stored
+        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+        name = signal.Signals(signum).name
+        out = getattr(exc, "out", None)
+        if out is not None:
+            print(f"meshmark: interrupted by {name}; the finished cells are stored in {out / 'cells'}: "
+                  f"run the same command again to resume", file=sys.stderr)
+        else:
+            print(f"meshmark: interrupted by {name}", file=sys.stderr)
+        return 128 + int(signum)
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

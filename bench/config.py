@@ -15,11 +15,22 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from attacks import get_attack, validate_attack_params
-from watermark.base import get_method
+from watermark.base import get_method, json_default
 from watermark.errors import ConfigError, MeshmarkError, ParameterError
 from watermark.params import Param
+from watermark.plugins import PluginError, PluginSource, ensure_plugins, plugin_sources
 
 DISTORTION_METRICS = ("mrms", "hausdorff", "msdm2")
+
+
+def cpu_cores() -> int:
+    """The cores this process may run on (its CPU affinity, not the machine's count)."""
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
 
 
 class _Strict(BaseModel):
@@ -70,12 +81,16 @@ class NullSpec(_Strict):
 
 class SweepConfig(_Strict):
     name: str = "sweep"
+    # modules or .py files (relative to the config) imported first, here and in every worker: they
+    # may register methods and attacks (docs/plugins.md). A config runs code only through these
+    # and through the templates of a 'command' method.
+    plugins: list[str] = Field(default_factory=list)
     output: str = "results/sweep"
     seed: int = Field(0, ge=0)
     trials: int = Field(1, ge=1, le=1000)
     jobs: int | None = Field(None, ge=1, le=256)  # worker processes; none: one per core
     models: list[str] = Field(min_length=1)
-    methods: list[MethodSpec] = Field(min_length=1)
+    methods: list[MethodSpec] = Field(default_factory=list)  # `meshmark run` needs one; `attack-set` none
     keys: Union[int, list[int]] = 1
     attacks: list[AttackSpec] = Field(default_factory=lambda: [AttackSpec(name="none")], min_length=1)
     metrics: list[str] = Field(default_factory=lambda: ["mrms", "hausdorff"])
@@ -92,8 +107,6 @@ class SweepConfig(_Strict):
     @property
     def workers(self) -> int:
         """``jobs``, or one worker process per core this process may use when it is not set."""
-        from .executors import cpu_cores
-
         return self.jobs or cpu_cores()
 
     @field_validator("keys")
@@ -158,11 +171,53 @@ def load_config(path: str | Path) -> tuple[SweepConfig, str]:
     if None in data:  # a bare ``null:`` key is YAML's null value, not the string "null"
         raise ConfigError(f"{path}: a key reads as YAML null (a bare 'null:' or '~:'); the null-hypothesis "
                           f"runs are configured under 'null_runs'")
+    return validate_config(data, path), text
+
+
+def validate_config(data: dict, path: str | Path = "<config>") -> SweepConfig:
+    """A config mapping checked: its ``plugins`` imported first (they may register the methods and
+    attacks the rest names), then every key. ``path`` names the config in messages and is the
+    folder relative paths start from."""
+    path = Path(path)
+    plugins = data.get("plugins", [])
+    if isinstance(plugins, list):  # a wrong type is reported by the validation below
+        try:
+            ensure_plugins(plugin_sources(plugins, path.parent), where=f"{path}: plugins")
+        except PluginError as exc:
+            raise ConfigError(str(exc) if str(exc).startswith(str(path)) else f"{path}: {exc}") from None
     try:
-        cfg = SweepConfig.model_validate(data)
+        return SweepConfig.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(_format_validation(exc, path)) from None
-    return cfg, text
+
+
+def load_sweep_config(config: str | Path | dict | SweepConfig, config_path: str | Path | None = None
+                      ) -> tuple[SweepConfig, str, Path]:
+    """(config, its text for the manifest, the path that names it and anchors its relative paths)."""
+    if isinstance(config, SweepConfig):
+        path = Path(config_path) if config_path else Path("<config>")
+        return config, _yaml_text(config.model_dump(mode="json")), path
+    if isinstance(config, dict):
+        path = Path(config_path) if config_path else Path("<config>")
+        return validate_config(dict(config), path), _yaml_text(config), path
+    path = Path(config)
+    cfg, text = load_config(path)
+    return cfg, text, path
+
+
+def _yaml_text(data: dict) -> str:
+    return yaml.safe_dump(data, sort_keys=False)
+
+
+def config_plugins(cfg: SweepConfig, path: str | Path) -> tuple[PluginSource, ...]:
+    """The config's ``plugins:`` resolved relative to its folder (imported in this process)."""
+    path = Path(path)
+    try:
+        sources = plugin_sources(cfg.plugins, path.parent, where=f"{path}: plugins")
+        ensure_plugins(sources, where=f"{path}: plugins")
+    except PluginError as exc:
+        raise ConfigError(str(exc)) from None
+    return sources
 
 
 # -- grid expansion ----------------------------------------------------------------------------
@@ -205,17 +260,7 @@ def derive_wrong_keys(cfg: SweepConfig, key: int) -> tuple[int, ...]:
 
 
 def stable_json(obj: Any) -> str:
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_json_default)
-
-
-def _json_default(o):
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=json_default)
 
 
 def derive_seed(*parts: Any) -> int:

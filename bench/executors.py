@@ -21,23 +21,16 @@ from __future__ import annotations
 
 import math
 import os
-import re
 from pathlib import Path
 
-from .runner import COLUMNS, Embedding, _one_line, embed_group, error_rows, run_cells
+from .config import cpu_cores
+from .results import COLUMNS, safe_name, write_record
+from .runner import Embedding, _one_line, embed_group, error_rows, run_cells
 
 #: Environment variables read by the native libraries when they start their thread pools.
 THREAD_VARIABLES = ("IGL_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 #: The last (this many x workers) tasks of a sweep are split into chunks of cells.
 SPLIT_TASKS_PER_WORKER = 2
-
-
-def cpu_cores() -> int:
-    """The cores this process may run on (its CPU affinity, not the machine's count)."""
-    try:
-        return len(os.sched_getaffinity(0)) or 1
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
 
 
 def threads_per_worker(workers: int, threads: int | None = None) -> int:
@@ -84,10 +77,6 @@ def plan_chunks(n_cells: list[int], workers: int) -> list[list[list[int]] | None
     return out
 
 
-def _safe(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", str(text)).strip("_")[:40] or "x"
-
-
 def group_mesh_dir(mesh_dir: str, group) -> Path:
     """``OUT/meshes/<model>-<label>-<hash>``: the hash is the group's own (the cell keys' common part)."""
     from .store import group_hash
@@ -95,16 +84,14 @@ def group_mesh_dir(mesh_dir: str, group) -> Path:
     tag = group_hash({"model": group.model, "method": group.method, "params": group.method_params,
                       "calibrate": group.calibrate, "key": int(group.key)})[:12]
     name = Path(group.model.split(":")[-1]).stem
-    return Path(mesh_dir) / f"{_safe(name)}-{_safe(group.method_label)}-{tag}"
+    return Path(mesh_dir) / f"{safe_name(name)}-{safe_name(group.method_label)}-{tag}"
 
 
 def _save_embedding(gdir: Path, embedding: Embedding) -> None:
     from watermark.mesh import save_mesh
 
-    from .cli import _write_record
-
     save_mesh(embedding.watermarked, gdir / "watermarked.ply")
-    _write_record(gdir / "record.json", embedding.record)  # holds the key: owner-only
+    write_record(gdir / "record.json", embedding.record)  # holds the key: owner-only
 
 
 def embed_task(group, embed_metrics, mesh_dir=None, threads=None) -> Embedding:
@@ -133,7 +120,7 @@ def run_group_task(group, cells, keys, embed_metrics, attack_metrics, store_root
     def on_cell(index, cell, rows, attacked):
         meshes = None
         if gdir is not None and attacked is not None:
-            path = save_mesh(attacked, gdir / f"{_safe(cell.attack)}-t{cell.trial}-{keys[index][:12] if keys else index}.ply")
+            path = save_mesh(attacked, gdir / f"{safe_name(cell.attack)}-t{cell.trial}-{keys[index][:12] if keys else index}.ply")
             meshes = [str(path.relative_to(out_root)) if out_root else str(path),
                       str((gdir / "watermarked.ply").relative_to(out_root)) if out_root else str(gdir)]
         if store is not None:
@@ -273,11 +260,41 @@ def run_local(tasks: list[tuple], workers: int, finished, failed, threads: int |
             failed(t, BROKEN)
 
 
+def _init_worker(threads: int | None) -> None:
+    """A pool worker: its native thread cap, Ctrl-C left to the parent (which stops the workers
+    itself: no traceback from every worker, no orphan), SIGTERM ending it at once."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a forked worker must not inherit the CLI's handler
+    limit_threads(threads)
+
+
 def _run_pool(driver: _Driver, indices: list[int], workers: int) -> list[int]:
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    with ProcessPoolExecutor(max_workers=workers, initializer=limit_threads, initargs=(driver.threads,)) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(driver.threads,))
+    try:
         return driver.run(indices, pool.submit, lambda fs: wait(fs, return_when=FIRST_COMPLETED).done)
+    except BaseException:  # interrupted (SIGINT/SIGTERM) or failed: stop the workers now, not after their tasks
+        stop_workers(pool)
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def stop_workers(pool) -> None:
+    """Terminate a ProcessPoolExecutor's worker processes and reap them (Python 3.11 has no public
+    call for it: ``_processes`` is the pool's own table of its workers)."""
+    procs = list(getattr(pool, "_processes", {}).values())
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in procs:
+        proc.join(timeout=5)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(timeout=5)
 
 
 def dask_worker_environ(threads: int) -> dict:

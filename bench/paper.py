@@ -35,6 +35,7 @@ import numpy as np
 
 from watermark.errors import ConfigError
 
+from .render import HEAT_CMAP, VIEWS, camera_for, heat_scale, msdm2_local  # noqa: F401 (VIEWS: re-export)
 from .report import write_table
 from .results import atomic_write_text
 
@@ -65,14 +66,7 @@ ATTACK_FIGURES = (
     ("fig5_simplification", "Figure 5: simplification", "simplify"),
 )
 
-#: Fixed camera per model (looked up by a part of the file name): direction towards the viewer, up.
-VIEWS = {
-    "spot": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
-    "cow": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
-    "bunny": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
-}
 SHORT_NAMES = (("spot", "spot"), ("cow", "cow"), ("bunny", "bunny"))
-HEAT_CMAP = "YlOrRd"
 
 
 def short_name(model: str) -> str:
@@ -84,32 +78,20 @@ def short_name(model: str) -> str:
 
 
 def _camera(mesh, model: str):
-    from .render import Camera
-
-    low = model.lower()
-    forward, up = next((v for k, v in VIEWS.items() if k in low), ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)))
-    return Camera.fit(mesh, forward=forward, up=up)
+    return camera_for(mesh, model)
 
 
 # -- the sweep -------------------------------------------------------------------------------------
-def _run_sweep(cfg, cfg_path: Path, text: str, out: Path, jobs: int, progress: bool, base: Path | None = None):
-    """``meshmark run`` on an in-memory config: results.csv, manifest and the run's report
-    (``bench.report``, as ``meshmark run`` writes it). Model paths are relative to ``base`` (default:
-    the config's folder). Returns the rows (null-hypothesis rows left out), the plan and the files
-    written."""
-    from .report import write_report
-    from .results import write_csv, write_manifest
-    from .runner import execute, make_plan
+def _run_sweep(cfg, cfg_path: Path, out: Path, jobs: int | None, progress: bool, base: Path | None = None):
+    """``meshmark run`` on an in-memory config (``bench.api.run``: results.csv, the report, the
+    manifest, the cell store). Model paths are relative to ``base`` (default: the config's folder).
+    Returns the rows (null-hypothesis rows left out), the plan and the files written."""
+    from .api import run
 
-    plan = make_plan(cfg, cfg_path if base is None else base / cfg_path.name)
-    rows = execute(plan, cfg, jobs, progress=progress)
-    write_csv(rows, out / "results.csv")
-    n_err = sum(r.get("status") != "ok" for r in rows)
-    write_manifest(out / "manifest.json", cfg.model_dump(mode="json"), text, cfg_path, plan.models,
-                   {"cells": len(rows), "errors": n_err, "embeddings": len(plan.groups)})
-    written = [out / "results.csv", out / "manifest.json"] + write_report(out / "results.csv", out, plots=cfg.plots)
-    rows = [r for r in rows if r.get("hypothesis", "h1") == "h1"]  # null-hypothesis rows: `meshmark report`
-    return rows, plan, written
+    # fresh: the figures need the rows as values, which stored cells hold as CSV text
+    res = run(cfg, out=out, jobs=jobs, progress=progress, fresh=True, config_path=cfg_path, models_dir=base)
+    rows = [r for r in res.rows if r.get("hypothesis", "h1") == "h1"]  # null-hypothesis rows: `meshmark report`
+    return rows, res.plan, list(res.files)
 
 
 def _quick_config(cfg, out: Path):
@@ -213,11 +195,8 @@ def claims_table(rows: list[dict]):
 
 # -- figures ---------------------------------------------------------------------------------------
 def _msdm2_local(reference, other):
-    """MSDM2 local map on ``other`` and the global value (``bench.metrics.msdm2``, as ``measure``)."""
-    from .metrics.msdm2 import msdm2
-
-    d = msdm2(other.vertices, other.faces, reference.vertices, reference.faces)
-    return d["local_x"], float(d["msdm2"])
+    """MSDM2 local map on ``other`` and the global value (``bench.render.msdm2_local``)."""
+    return msdm2_local(reference, other)
 
 
 def _distortion(reference, other):
@@ -268,16 +247,22 @@ def _figure(path: Path, title: str, rows: list[list[dict]], size_in: float) -> P
 
 
 def _heat_scale(values: list[np.ndarray]) -> float:
-    v = np.concatenate([np.ravel(x) for x in values if x is not None and len(x)])
-    top = float(np.percentile(v, 99.5)) if len(v) else 1.0
-    return top if top > 0 else 1.0
+    return heat_scale(values)
 
 
 def _setting_title(m: dict) -> str:
-    n = f"{m['n_selected']} v"
-    if m["n_symbols"] != m["n_selected"]:
+    n = f"{m['n_moved']} v moved" if m["n_moved"] is not None else "remeshed"
+    if m["n_symbols"] != m["n_moved"]:
         n += f", {m['n_symbols']} symbols"
     return f"{m['label']} ({n})"
+
+
+def _moved(original, wm) -> int | None:
+    """How many vertices the embedding moved: read from the meshes, not from a method's record (any
+    method, built-in or plugin, is a black box here); None when it changed the vertex count."""
+    if wm.n_vertices != original.n_vertices:
+        return None
+    return int(np.count_nonzero(np.any(wm.vertices != original.vertices, axis=1)))
 
 
 def _figure2(model: str, original, marked: list[dict], out: Path, px: int, ss: int, size_in: float) -> Path:
@@ -336,7 +321,7 @@ def _embedded(model_path: str, key: int, setting: tuple[str, str, str], embed_mr
     else:
         mrms, (local, msdm2) = embed_mrms, _msdm2_local(original, wm)
     return {"label": label, "mesh": wm, "record": rec, "method": method, "rho": res.rho, "p_value": res.p_value,
-            "mrms": mrms, "msdm2": msdm2, "local": local, "n_selected": len(rec["selected"]),
+            "mrms": mrms, "msdm2": msdm2, "local": local, "n_moved": _moved(original, wm),
             "n_symbols": res.n_watermarked}
 
 
@@ -419,18 +404,18 @@ def run_paper(config: str | Path | None = None, out: str | Path = "results/paper
     import pandas as pd
 
     from .config import load_config
-    from .runner import check_output_dir
+    from .sweep import check_output_dir
 
     log = (lambda msg: print(msg, file=sys.stderr)) if progress else (lambda msg: None)
     cfg_path = Path(config) if config else DEFAULT_CONFIG
-    cfg, text = load_config(cfg_path)
+    cfg, _ = load_config(cfg_path)
     out = Path(out)
     check_output_dir(out)
     t0 = time.perf_counter()
     base = None
     if quick:
         cfg, base = _quick_config(cfg, out)
-    rows, plan, written = _run_sweep(cfg, cfg_path, text, out, jobs or cfg.workers, progress, base)
+    rows, plan, written = _run_sweep(cfg, cfg_path, out, jobs or cfg.workers, progress, base)
     log(f"sweep: {len(rows)} cells in {time.perf_counter() - t0:.0f} s")
     note = (f"Table 1 of the paper beside ours: rho mean [min] over {cfg.keys} key(s) and the trials; "
             f"config {cfg_path.name}{' (quick)' if quick else ''}.")
@@ -497,10 +482,10 @@ def run_ablation(config: str | Path | None = None, out: str | Path = "results/ab
                  progress: bool = True) -> list[Path]:
     """The lever ablation (``docs/ablation.md``) on the models and attacks of ``paper-beat.yaml``."""
     from .config import MethodSpec, load_config
-    from .runner import check_output_dir
+    from .sweep import check_output_dir
 
     cfg_path = Path(config) if config else BEAT_CONFIG
-    cfg, text = load_config(cfg_path)
+    cfg, _ = load_config(cfg_path)
     by_label = {m.label: m for m in cfg.methods}
     if "faithful" not in by_label or "beat" not in by_label:
         raise ConfigError(f"{cfg_path}: the ablation needs methods labelled 'faithful' and 'beat'")
@@ -515,7 +500,7 @@ def run_ablation(config: str | Path | None = None, out: str | Path = "results/ab
     out = Path(out)
     check_output_dir(out)
     t0 = time.perf_counter()
-    rows, _, written = _run_sweep(cfg, cfg_path, text, out, jobs or cfg.workers, progress)
+    rows, _, written = _run_sweep(cfg, cfg_path, out, jobs or cfg.workers, progress)
     written += write_table(ablation_table(rows), out, "ablation",
                            note=f"Lever ablation, config {cfg_path.name} ({ABLATION_KEYS} keys, {ABLATION_TRIALS} "
                                 f"trials): embedding distortion (mean over keys) and rho mean [min] over keys and "

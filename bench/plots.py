@@ -47,9 +47,11 @@ def pyplot():
 def save_figure(fig, out_dir: Path, stem: str, formats) -> list[Path]:
     """``out_dir/stem.<fmt>`` for every format (PDFs without a creation date: the same bytes
     every run), then the figure is closed."""
+    from .results import safe_name
+
     paths = []
     for fmt in formats:
-        p = out_dir / f"{stem}.{fmt}"
+        p = out_dir / f"{safe_name(stem, 80)}.{fmt}"
         fig.savefig(p, dpi=120, metadata={"CreationDate": None} if fmt == "pdf" else None)
         paths.append(p)
     pyplot().close(fig)

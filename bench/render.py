@@ -203,3 +203,35 @@ def render(mesh: Mesh, camera: Camera, width: int = 480, height: int = 480, supe
            **colour) -> np.ndarray:
     """An (height, width, 3) uint8 RGB image of ``mesh`` seen by ``camera`` (``Raster.image``'s options)."""
     return raster(mesh, camera, width, height, supersample).image(**colour)
+
+
+# -- shared by ``meshmark paper`` and ``meshmark leaderboard`` ---------------------------------------
+#: Fixed camera per model (looked up by a part of the file name): direction towards the viewer, up.
+VIEWS = {
+    "spot": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
+    "cow": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+    "bunny": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+}
+HEAT_CMAP = "YlOrRd"
+
+
+def camera_for(mesh: Mesh, model: str) -> Camera:
+    """The fixed view of ``model`` (:data:`VIEWS`, by a part of its name; else from +z, y up)."""
+    low = str(model).lower()
+    forward, up = next((v for k, v in VIEWS.items() if k in low), ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)))
+    return Camera.fit(mesh, forward=forward, up=up)
+
+
+def heat_scale(values) -> float:
+    """Upper end of a shared heat-map scale: the 99.5th percentile of all values (1 when empty or 0)."""
+    v = np.concatenate([np.ravel(x) for x in values if x is not None and len(x)]) if len(values) else np.empty(0)
+    top = float(np.percentile(v, 99.5)) if len(v) else 1.0
+    return top if top > 0 else 1.0
+
+
+def msdm2_local(reference: Mesh, other: Mesh) -> tuple[np.ndarray, float]:
+    """MSDM2 local map on ``other`` (per vertex) and the global MSDM2 (``bench.metrics.msdm2``)."""
+    from .metrics.msdm2 import msdm2
+
+    d = msdm2(other.vertices, other.faces, reference.vertices, reference.faces)
+    return d["local_x"], float(d["msdm2"])

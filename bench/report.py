@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from . import stats
-from .results import atomic_write_text, read_results
+from .results import atomic_write_text, read_results, safe_name
 from .tables import markdown, setting_labels
 
 #: attack families averaged in the "average over geometry attacks" row and drawn in the scatter:
@@ -244,14 +244,15 @@ def write_table(table: pd.DataFrame, out_dir: Path, name: str, floatfmt="{:.4g}"
     md = markdown(table, floatfmt)
     paths = []
     for suffix, text in ((".csv", table.to_csv(index=False)), (".md", md if note is None else f"{note}\n\n{md}")):
-        p = out_dir / f"{name}{suffix}"
+        p = out_dir / f"{safe_name(name, 80)}{suffix}"
         atomic_write_text(p, text)
         paths.append(p)
     return paths
 
 
-def write_report(results_csv: Path, out_dir: Path, plots: bool = True) -> list[Path]:
+def write_report(results_csv: str | Path, out_dir: str | Path, plots: bool = True) -> list[Path]:
     """Read ``results_csv`` and write every table (CSV + Markdown), ``report.md`` and the plots."""
+    results_csv, out_dir = Path(results_csv), Path(out_dir)
     raw = read_results(results_csv)
     d = prepare(raw)
     out_dir.mkdir(parents=True, exist_ok=True)

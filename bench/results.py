@@ -7,11 +7,24 @@ import io
 import json
 import os
 import platform
+import re
 import subprocess
 from importlib import metadata
 from pathlib import Path
 
-from .runner import COLUMNS
+#: The CSV columns, in order: the one place they are defined (README, "CSV columns").
+COLUMNS = [
+    "model", "n_vertices", "n_faces", "method", "method_label", "method_params", "key",
+    "attack", "attack_family", "level", "trial", "attack_seed",
+    "rho", "p_value", "ber", "detected", "n_watermarked",
+    "embed_mrms", "embed_hausdorff", "embed_msdm2",
+    "attack_mrms", "attack_hausdorff", "attack_msdm2", "n_vertices_attacked",
+    "t_embed_s", "t_attack_s", "t_extract_s", "status", "error",
+    "hypothesis", "extract_key",
+    "strength", "calib_target", "calib_reached", "calib_evaluations",
+]
+TIMING_COLUMNS = ("t_embed_s", "t_attack_s", "t_extract_s")
+
 
 PACKAGES = ("meshmark", "numpy", "scipy", "pymeshlab", "trimesh", "pandas", "matplotlib",
             "fast-simplification", "libigl", "pydantic", "PyYAML")
@@ -26,6 +39,19 @@ def format_value(v) -> str:
     if isinstance(v, float):
         return repr(v)
     return str(v)
+
+
+def safe_name(text, limit: int = 40) -> str:
+    """A file-name part from a name a config or a CSV chose (model, label, attack, family): only
+    ``[A-Za-z0-9._-]``, no leading dot (nothing hidden, no ``..``), at most ``limit`` characters.
+    When anything had to change, 8 hex digits of the name's hash follow, so two names never share
+    a file. A path separator, NUL, ``..`` or a 10 000-character label never leaves the folder."""
+    text = str(text)
+    clean = re.sub(r"[^A-Za-z0-9._-]+", "_", text).lstrip("._")
+    if clean == text and 0 < len(clean) <= limit:
+        return clean
+    tag = hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+    return f"{clean[:limit].rstrip('._') or 'x'}-{tag}"
 
 
 def atomic_write(path: str | os.PathLike, data: str | bytes, mode: int | None = None) -> Path:
@@ -46,6 +72,10 @@ def atomic_write(path: str | os.PathLike, data: str | bytes, mode: int | None = 
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:  # name the file the write was for (a full disk says nothing else)
+        if exc.filename is None:
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
+        raise
     finally:
         if tmp.exists():
             tmp.unlink()
@@ -70,6 +100,30 @@ def rows_to_csv(rows: list[dict], columns=COLUMNS) -> str:
 
 def write_csv(rows: list[dict], path: Path) -> None:
     atomic_write_text(path, rows_to_csv(rows))
+
+
+def write_record(path: str | os.PathLike, record: dict) -> Path:
+    """A method's record as JSON: it holds the stego-key and payload, so owner-only permissions
+    (0600), written atomically."""
+    from .config import stable_json
+
+    return atomic_write(path, json.dumps(json.loads(stable_json(record)), indent=1) + "\n", mode=0o600)
+
+
+def read_record(path: str | os.PathLike) -> dict:
+    """A record written by :func:`write_record` (``meshmark extract --record``)."""
+    from watermark.errors import MeshmarkError
+
+    try:
+        with open(path) as fh:
+            rec = json.load(fh)
+    except OSError as exc:
+        raise MeshmarkError(f"{path}: cannot read record: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise MeshmarkError(f"{path}: record is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    if not isinstance(rec, dict) or "method" not in rec:
+        raise MeshmarkError(f"{path}: not a meshmark record (no 'method')")
+    return rec
 
 
 def git_revision() -> str | None:

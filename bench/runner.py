@@ -24,25 +24,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from attacks import apply_attack, get_attack
-from watermark.base import get_method
+from watermark.base import check_record, get_method
 from watermark.errors import ConfigError, MeshmarkError
 from watermark.mesh import Mesh, load_mesh, load_mesh_with_report
+from watermark.plugins import PluginSource, ensure_plugins
 
 from . import metrics as metric_lib
-from .config import SweepConfig, derive_keys, derive_seed, derive_wrong_keys, stable_json, validated_grids
+from .config import (SweepConfig, config_plugins, derive_keys, derive_seed, derive_wrong_keys, stable_json,
+                     validated_grids)
+from .results import COLUMNS, TIMING_COLUMNS  # noqa: F401  (re-exported: the columns live where the CSV is written)
 
-COLUMNS = [
-    "model", "n_vertices", "n_faces", "method", "method_label", "method_params", "key",
-    "attack", "attack_family", "level", "trial", "attack_seed",
-    "rho", "p_value", "ber", "detected", "n_watermarked",
-    "embed_mrms", "embed_hausdorff", "embed_msdm2",
-    "attack_mrms", "attack_hausdorff", "attack_msdm2", "n_vertices_attacked",
-    "t_embed_s", "t_attack_s", "t_extract_s", "status", "error",
-    "hypothesis", "extract_key",
-    "strength", "calib_target", "calib_reached", "calib_evaluations",
-]
 H1, H0_UNWATERMARKED, H0_WRONG_KEY = "h1", "h0_unwatermarked", "h0_wrong_key"
-TIMING_COLUMNS = ("t_embed_s", "t_attack_s", "t_extract_s")
 
 
 @dataclass(frozen=True)
@@ -58,6 +50,7 @@ class Group:
     null_unwatermarked: bool = False  # null runs: attack and extract the unwatermarked original too
     null_metrics: bool = False  # null runs: measure attack_metrics on the unwatermarked rows too
     calibrate: dict | None = None  # strength calibration (bench.calibrate): metric, target, param, tolerance
+    plugins: tuple[PluginSource, ...] = ()  # the config's plugins: imported by every worker before the group
 
     def columns(self) -> dict:
         """The CSV columns every row of the group shares (before its embedding adds its own)."""
@@ -84,6 +77,7 @@ class Plan:
     groups: list[Group]
     cells_by_model: dict[str, list[Cell]]  # the same attack cells for every group of a model
     models: dict[str, dict] = field(default_factory=dict)  # per model: path, size, sha256, load report
+    plugins: tuple[PluginSource, ...] = ()  # the config's plugins (already imported here)
 
     @property
     def n_cells(self) -> int:
@@ -95,10 +89,17 @@ class Plan:
         return sum(len(self.cells_by_model[g.model]) * len(g.row_specs()) for g in self.groups)
 
 
-def make_plan(cfg: SweepConfig, config_path: Path) -> Plan:
-    """Validate every name and level, resolve models, and lay out groups and cells."""
-    method_points, attack_points = validated_grids(cfg, config_path)
+def make_plan(cfg: SweepConfig, config_path: Path, plugins: tuple[PluginSource, ...] | None = None) -> Plan:
+    """Validate every name and level, resolve models, and lay out groups and cells.
+
+    ``plugins``: the config's ``plugins:`` resolved (``bench.config.load_config`` imports them
+    before validating); default: resolved here from ``cfg.plugins``, relative to the config."""
     base = config_path.parent
+    if plugins is None:
+        plugins = config_plugins(cfg, config_path)
+    if not cfg.methods:
+        raise ConfigError(f"{config_path}: methods: a sweep needs at least one method")
+    method_points, attack_points = validated_grids(cfg, config_path)
     keys = derive_keys(cfg)
     groups, cells_by_model = [], {}
     model_reports = {}
@@ -111,21 +112,26 @@ def make_plan(cfg: SweepConfig, config_path: Path) -> Plan:
         _MODELS[path] = mesh
         model_reports[model] = {"path": path, "n_vertices": mesh.n_vertices, "n_faces": mesh.n_faces,
                                 "sha256": mesh.sha256, "load": report.to_dict()}
-        cells = []
-        for name, level in attack_points:
-            atk = get_attack(name)
-            for trial in range(cfg.trials if atk.random else 1):
-                # one seed per (model, attack, level, trial), shared by every method setting and key:
-                # methods are compared on the same attacked realisations (common random numbers)
-                seed = derive_seed(cfg.seed, model, name, level, trial)
-                cells.append(Cell(name, atk.family, level, trial, seed))
-        cells_by_model[model] = cells
+        cells_by_model[model] = model_cells(cfg, model, attack_points)
         for mname, label, params, calib in method_points:
             for key in keys:
                 groups.append(Group(len(groups), model, path, mname, label or mname, params, key,
                                     derive_wrong_keys(cfg, key), cfg.null_runs.unwatermarked,
-                                    cfg.null_runs.attack_metrics, calib))
-    return Plan(groups, cells_by_model, model_reports)
+                                    cfg.null_runs.attack_metrics, calib, plugins))
+    return Plan(groups, cells_by_model, model_reports, plugins)
+
+
+def model_cells(cfg: SweepConfig, model: str, attack_points: list[tuple[str, dict]]) -> list[Cell]:
+    """The attack cells of ``model`` (as written in the config): attacks x levels x trials."""
+    cells = []
+    for name, level in attack_points:
+        atk = get_attack(name)
+        for trial in range(cfg.trials if atk.random else 1):
+            # one seed per (model, attack, level, trial), shared by every method setting and key:
+            # methods are compared on the same attacked realisations (common random numbers)
+            seed = derive_seed(cfg.seed, model, name, level, trial)
+            cells.append(Cell(name, atk.family, level, trial, seed))
+    return cells
 
 
 _MODELS: dict[str, "Mesh"] = {}  # loaded by make_plan; forked workers inherit it
@@ -157,6 +163,7 @@ def embed_group(group: Group, embed_metrics: list[str]) -> Embedding:
     """Embed (with calibration when the group asks for it) and measure the embedding metrics."""
     base_row = group.columns()
     try:
+        ensure_plugins(group.plugins)
         original = _model(group.model_path)
         base_row.update(n_vertices=original.n_vertices, n_faces=original.n_faces)
         method = get_method(group.method)
@@ -171,6 +178,10 @@ def embed_group(group: Group, embed_metrics: list[str]) -> Embedding:
         else:
             watermarked, record = method.embed(original, group.key, **group.method_params)
         base_row["t_embed_s"] = time.perf_counter() - t0
+        check_record(record, method.name)
+        from watermark.selfcheck import check_embedding, storage_for  # issue 16: as save_meshes stores it
+
+        check_embedding(method, original, watermarked, record, storage_for(".ply"))
         for name, value in metric_lib.measure(embed_metrics, original, watermarked).items():
             base_row[f"embed_{name}"] = value
     except Exception as exc:
@@ -199,6 +210,7 @@ def run_cells(group: Group, cells: list[Cell], embedding: Embedding, attack_metr
     if embedding.watermarked is None:  # the whole group fails
         return error_rows(group, cells, embedding.error, embedding.base_row)
     base_row, watermarked, record = embedding.base_row, embedding.watermarked, embedding.record
+    ensure_plugins(group.plugins)  # a chunk of cells may run in a worker that did not embed
     original = _model(group.model_path)
     method = get_method(group.method)
     rows = []
@@ -296,108 +308,3 @@ def _null_unwatermarked(group: Group, cell: Cell, base_row: dict, method, record
 def _cell_columns(cell: Cell) -> dict:
     return {"attack": cell.attack, "attack_family": cell.family, "level": stable_json(cell.level),
             "trial": cell.trial, "attack_seed": cell.seed}
-
-
-def execute(plan: Plan, cfg: SweepConfig, jobs: int, progress: bool = True, out: Path | str | None = None,
-            fresh: bool = False, executor: str | None = None, scheduler: str | None = None,
-            threads: int | None = None) -> list[dict]:
-    """Run every group (in ``jobs`` processes) and return the rows in plan order.
-
-    ``out``: the output folder; its cell store (``OUT/cells``, ``bench.store``) receives every
-    cell as soon as it finishes, and the cells already there are not run again (unless
-    ``fresh``). A group whose cells are all stored is not embedded at all. Rows read back from
-    the store hold their CSV text. ``executor``: ``local`` (a process pool) or ``dask`` (one task
-    per group; ``scheduler`` an address, or none for a LocalCluster of ``jobs`` workers);
-    default the config's. ``threads``: native threads per worker process (default: the config's
-    ``threads``, else the cores shared out among the workers; in this process, with ``jobs`` 1:
-    unlimited). See ``docs/scaling.md``.
-    """
-    from tqdm import tqdm
-
-    from . import executors
-    from .store import CellStore, cell_key, group_hash, group_key_parts, rows_ok
-
-    executor = executor or ("dask" if scheduler or cfg.scheduler else cfg.executor)
-    scheduler = scheduler or cfg.scheduler
-    threads = threads or cfg.threads
-    store = CellStore(Path(out) / "cells", COLUMNS) if out is not None else None
-    if store is not None:
-        store.remove_stale_temporaries()
-    mesh_dir = str(Path(out) / "meshes") if out is not None and cfg.save_meshes else None
-    bar = tqdm(total=plan.n_rows, unit="row", disable=None if progress else True, desc=cfg.name)
-    embed_metrics, attack_metrics = list(cfg.metrics), list(cfg.attack_metrics)
-    per_group: list[list[list[dict] | None]] = []
-    tasks = []  # (group index, indices of the cells to run), then the task's arguments
-    for g in plan.groups:
-        cells = plan.cells_by_model[g.model]
-        done: list[list[dict] | None] = [None] * len(cells)
-        keys = None
-        if store is not None:
-            sha = plan.models.get(g.model, {}).get("sha256") or _model(g.model_path).sha256
-            ghash = group_hash(group_key_parts(g, sha, embed_metrics, attack_metrics, COLUMNS))
-            keys = [cell_key(ghash, c) for c in cells]
-            if not fresh:
-                for i, k in enumerate(keys):
-                    done[i] = store.get(k, need_meshes=mesh_dir is not None)
-                    if done[i] is not None:
-                        bar.update(len(done[i]))
-        per_group.append(done)
-        todo = [i for i, d in enumerate(done) if d is None]
-        if todo:
-            tasks.append((g.index, todo, (g, [cells[i] for i in todo], [keys[i] for i in todo] if keys else None,
-                                          embed_metrics, attack_metrics,
-                                          str(store.root) if store else None, mesh_dir)))
-    by_index = {g.index: n for n, g in enumerate(plan.groups)}
-
-    def finished(t: int, rows: list[dict]) -> None:
-        gi, todo, args = tasks[t]
-        g = args[0]
-        n = len(g.row_specs())
-        for j, i in enumerate(todo):
-            cell_rows = rows[j * n:(j + 1) * n]
-            per_group[by_index[gi]][i] = cell_rows
-            # a worker that could not reach the output folder (a remote dask worker) wrote nothing
-            if store is not None and (not store.exists(args[2][j])
-                                      or (rows_ok(cell_rows) and store.get(args[2][j]) is None)):
-                store.put(args[2][j], cell_rows)
-        bar.update(len(rows) - counted.pop(t, 0))
-
-    counted: dict[int, int] = {}  # rows of a split task already shown by the progress bar
-
-    def progress(t: int, n_rows: int) -> None:  # a chunk of task t came back
-        counted[t] = counted.get(t, 0) + n_rows
-        bar.update(n_rows)
-
-    def failed(t: int, message: str) -> None:
-        g, cells = tasks[t][2][0], tasks[t][2][1]
-        finished(t, error_rows(g, cells, message))
-
-    n_reused = sum(d is not None for ds in per_group for d in ds)
-    n_todo = sum(len(t[1]) for t in tasks)
-    if tasks:
-        if executor == "dask":
-            executors.run_dask([t[2] for t in tasks], jobs, scheduler, finished, failed, threads, progress)
-        elif jobs <= 1 or n_todo <= 1:  # in this process
-            executors.limit_threads(threads)
-            for t, task in enumerate(tasks):
-                finished(t, executors.run_group_task(*task[2]))
-        else:
-            executors.run_local([t[2] for t in tasks], min(jobs, n_todo), finished, failed, threads, progress)
-    bar.close()
-    execute.last_stats = {"reused_cells": n_reused, "run_cells": n_todo,
-                          "embeddings": len(tasks)}
-    return [row for ds in per_group for d in ds for row in d]
-
-
-execute.last_stats = {}
-
-
-def check_output_dir(out: Path) -> None:
-    if out.exists() and not out.is_dir():
-        raise MeshmarkError(f"{out}: output folder is a file")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise MeshmarkError(f"{out}: cannot create output folder: {exc.strerror}") from None
-    if not os.access(out, os.W_OK):
-        raise MeshmarkError(f"{out}: output folder is not writable")

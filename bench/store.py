@@ -20,7 +20,7 @@ from pathlib import Path
 from .results import atomic_write, encode_rows
 from .config import stable_json
 
-STORE_FORMAT = 1
+STORE_FORMAT = 2  # 2: every cell file carries the SHA-256 of its rows
 
 
 @lru_cache(maxsize=1)
@@ -35,7 +35,7 @@ def package_version() -> str:
 
 def group_key_parts(group, model_sha256: str, embed_metrics, attack_metrics, columns) -> dict:
     """What every cell of a group depends on (besides the cell itself)."""
-    return {
+    parts = {
         "format": STORE_FORMAT, "version": package_version(), "columns": list(columns),
         "model": group.model, "model_sha256": model_sha256,
         "method": group.method, "method_label": group.method_label, "method_params": group.method_params,
@@ -44,6 +44,9 @@ def group_key_parts(group, model_sha256: str, embed_metrics, attack_metrics, col
                  "attack_metrics": group.null_metrics},
         "metrics": list(embed_metrics), "attack_metrics": list(attack_metrics),
     }
+    if group.plugins:  # a plugin file's content (a changed file runs its cells again)
+        parts["plugins"] = [p.fingerprint() for p in group.plugins]
+    return parts
 
 
 def group_hash(parts: dict) -> str:
@@ -90,8 +93,9 @@ class CellStore:
         ``meshes``: the cell's saved meshes (``save_meshes``), relative to the output folder."""
         path = self.path(key)
         path.parent.mkdir(parents=True, exist_ok=True)
+        encoded = encode_rows(rows, self.columns)
         doc = {"format": STORE_FORMAT, "key": key, "columns": self.columns,
-               "rows": encode_rows(rows, self.columns), "ok": rows_ok(rows)}
+               "rows": encoded, "ok": rows_ok(rows), "sha256": _rows_sha256(encoded)}
         if meshes is not None:
             doc["meshes"] = list(meshes)
         return atomic_write(path, json.dumps(doc, separators=(",", ":")))
@@ -99,18 +103,99 @@ class CellStore:
     def get(self, key: str, need_meshes: bool = False) -> list[dict] | None:
         """The stored rows (column -> CSV text) of a finished, error-free cell, or None.
 
-        A file that cannot be read or parsed (it cannot be half-written, but may be damaged) counts
-        as missing: the cell runs again and the file is replaced."""
+        A file that cannot be parsed, or whose rows do not match their SHA-256 (a disk that filled
+        up, a crash mid-write on a filesystem without atomic rename, a hand edit), is reported in
+        one warning line and counts as missing: the cell runs again and the file is replaced."""
+        path = self.path(key)
         try:
-            with open(self.path(key)) as fh:
-                doc = json.load(fh)
-        except (OSError, ValueError):
+            text = path.read_text()
+        except FileNotFoundError:
             return None
-        if (not isinstance(doc, dict) or doc.get("key") != key or doc.get("columns") != self.columns
-                or not doc.get("ok")):
+        except (OSError, UnicodeDecodeError) as exc:
+            return self._damaged(path, f"cannot be read ({getattr(exc, 'strerror', None) or exc})")
+        try:
+            doc = json.loads(text)
+        except ValueError:
+            return self._damaged(path, "is not valid JSON (truncated or garbled)")
+        if not isinstance(doc, dict) or not isinstance(doc.get("rows"), list):
+            return self._damaged(path, "is not a cell file")
+        if doc.get("format") != STORE_FORMAT or doc.get("key") != key or doc.get("columns") != self.columns:
+            return None  # another version's file: not damaged, just not this cell
+        if doc.get("sha256") != _rows_sha256(doc["rows"]):
+            return self._damaged(path, "does not match its checksum")
+        if not doc.get("ok"):
             return None
         if need_meshes:
             meshes = doc.get("meshes")
             if not meshes or not all((self.root.parent / p).is_file() for p in meshes):
                 return None
         return [dict(zip(self.columns, values)) for values in doc["rows"]]
+
+    @staticmethod
+    def _damaged(path: Path, why: str) -> None:
+        import warnings
+
+        warnings.warn(f"meshmark: warning: cell file {path} {why}; its cell runs again", StoreWarning, stacklevel=3)
+        return None
+
+
+class StoreWarning(UserWarning):
+    """A damaged cell file (its cell runs again)."""
+
+
+def _rows_sha256(encoded_rows) -> str:
+    return hashlib.sha256(json.dumps(encoded_rows, separators=(",", ":")).encode()).hexdigest()
+
+
+# -- one run per output folder ------------------------------------------------------------------------
+LOCK_NAME = ".meshmark.lock"
+
+
+class OutputLock:
+    """``OUT/.meshmark.lock``, held (``fcntl.flock``, exclusive) while a run writes ``OUT``.
+
+    A second run on the same folder fails at once with an error naming the process that holds it.
+    The kernel releases the lock when its process dies, however it dies (``kill -9`` included), so
+    a lock file left by a killed run is simply taken over; the file records who holds it (pid,
+    host, start time, command) for the message."""
+
+    def __init__(self, out: str | os.PathLike):
+        self.path = Path(out) / LOCK_NAME
+        self.fh = None
+        self.took_over: str | None = None  # the previous holder's line, when its lock was left behind
+
+    def __enter__(self) -> "OutputLock":
+        import fcntl
+        import socket
+        import sys
+        import time
+
+        from watermark.errors import MeshmarkError
+
+        fh = open(self.path, "a+")
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.seek(0)
+            holder = fh.read().strip() or "another process"
+            fh.close()
+            raise MeshmarkError(f"{self.path.parent}: another meshmark run is writing this folder ({holder}); "
+                                f"wait for it to finish, or give another --out") from None
+        fh.seek(0)
+        previous = fh.read().strip()
+        self.took_over = previous or None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"pid {os.getpid()} on {socket.gethostname()}, started {time.strftime('%Y-%m-%d %H:%M:%S')}: "
+                 f"{' '.join(sys.argv)[:200]}\n")
+        fh.flush()
+        self.fh = fh
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.fh is not None:
+            try:
+                self.fh.truncate(0)
+            finally:
+                self.fh.close()  # closing releases the lock
+                self.fh = None

@@ -1,64 +1,114 @@
-"""Time ``surface_distance`` (MRMS + Hausdorff) on the hole-filled bunny against a noised copy.
+"""Time ``surface_distance`` (MRMS + Hausdorff) of a model against an attacked copy, per engine.
 
-    /work/venv/bin/python benchmarks/bench_distance.py [model] [--repeat N]
+    /work/venv/bin/python benchmarks/bench_distance.py [model] [--attack NAME] [--param k=v ...]
+        [--repeat N] [--engines grid,igl] [--split]
 
-Noise: every coordinate offset by U[-a, a], a = 0.1 % of the bounding-box diagonal, seed 0.
-Prints the seconds of each call, with the reference's samples and AABB tree cached (the same
-``Mesh``, as for the cells of one group) and with a new reference ``Mesh`` each call, in turns;
-then the split between Metro sampling and distance queries (pymeshlab engine), and the values.
-``IGL_NUM_THREADS=1`` in the environment times one core.
+Default model: the hole-filled Stanford Bunny (34,835 vertices) of ``../shared/models/``;
+default attack: every coordinate offset by U[-a, a], a = 0.1 % of the bounding-box diagonal,
+seed 0 (``--attack noise_uniform --param amplitude=0.003`` etc. runs a registered attack
+instead). The reference mesh is the same object in every call, so its Metro samples, grid and
+AABB tree are cached after the first call, as for the cells of one group (the "cached-reference
+call"); the engines run in turns (the machine's speed drifts) and must return the same dict.
+Prints every call's wall and CPU seconds, the best of each engine, the ratio to the first
+engine, and the 1-minute load average. ``IGL_NUM_THREADS=1`` in the environment times one core
+(both engines read it). ``--split`` also times the parts of one ``grid`` call.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-from bench.metrics.distance import METRO_SAMPLES_PER_FACE, _two_way_distances, metro_sample_points, surface_distance
-from watermark.mesh import Mesh, load_mesh
+from bench.metrics import distance as D
+from bench.metrics.distance import METRO_SAMPLES_PER_FACE, metro_sample_points, surface_distance
+from watermark.mesh import load_mesh
 
 DEFAULT_MODEL = (
     Path(__file__).resolve().parents[1].parent / "shared" / "models" / "bunny_holefilled_34835v_69666f_pmpdata.off"
 )
 
 
+def _value(text: str):
+    import json
+
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("model", nargs="?", default=str(DEFAULT_MODEL))
+    ap.add_argument("--attack", help="a registered attack (default: uniform noise of 0.1 %% of the diagonal)")
+    ap.add_argument("--param", action="append", default=[], metavar="K=V", help="attack parameter")
+    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--engines", default="igl,grid", help="comma-separated, in turns (default igl,grid)")
+    ap.add_argument("--split", action="store_true", help="also time the parts of one grid call")
     args = ap.parse_args()
 
     mesh = load_mesh(args.model)
-    rng = np.random.default_rng(0)
-    a = 1e-3 * mesh.bbox_diagonal
-    noised = mesh.with_vertices(mesh.vertices + rng.uniform(-a, a, mesh.vertices.shape))
-    print(f"{mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} faces; noise U[-{a:.3g}, {a:.3g}]")
+    if args.attack:
+        from attacks import apply_attack
 
-    # in turns: the same reference mesh (its samples and AABB tree cached after the first call, as
-    # for the cells of one group) and a new Mesh of the same arrays (nothing cached) each call
-    times = {"reference cached": [], "new reference": []}
-    d = surface_distance(mesh, noised)
+        params = dict(p.split("=", 1) for p in args.param)
+        other = apply_attack(args.attack, mesh, seed=args.seed, **{k: _value(v) for k, v in params.items()})
+        what = f"{args.attack} {params or ''}".strip()
+    else:
+        rng = np.random.default_rng(args.seed)
+        a = 1e-3 * mesh.bbox_diagonal
+        other = mesh.with_vertices(mesh.vertices + rng.uniform(-a, a, mesh.vertices.shape))
+        what = f"noise U[-{a:.3g}, {a:.3g}]"
+    engines = args.engines.split(",")
+    print(f"{mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} faces; {what}; "
+          f"IGL_NUM_THREADS={os.environ.get('IGL_NUM_THREADS', 'unset')}; load average {os.getloadavg()[0]:.2f}")
+
+    first = {e: surface_distance(mesh, other, engine=e) for e in engines}  # caches, compiles
+    for e in engines[1:]:
+        assert first[e] == first[engines[0]], (e, first[e], first[engines[0]])
+    walls = {e: [] for e in engines}
     for i in range(args.repeat):
-        for label in times:
-            ref = mesh if label == "reference cached" else Mesh(mesh.vertices, mesh.faces, mesh.name)
-            t = time.perf_counter()
-            d_i = surface_distance(ref, noised)
-            times[label].append(time.perf_counter() - t)
-            assert d_i == d
-            print(f"  surface_distance call {i + 1}, {label}: {times[label][-1]:.3f} s")
-    for label, ts in times.items():
-        print(f"surface_distance, {label}: min {min(ts):.3f} s, median {float(np.median(ts)):.3f} s")
+        for e in engines:
+            t, c = time.perf_counter(), time.process_time()
+            d = surface_distance(mesh, other, engine=e)
+            walls[e].append(time.perf_counter() - t)
+            assert d == first[e]
+            print(f"  call {i + 1}, {e}: {walls[e][-1]:.3f} s wall, {time.process_time() - c:.3f} s CPU "
+                  f"(load {os.getloadavg()[0]:.2f})", flush=True)
+    base = min(walls[engines[0]])
+    for e in engines:
+        print(f"surface_distance, {e}: best {min(walls[e]):.3f} s, median {float(np.median(walls[e])):.3f} s; "
+              f"{engines[0]} / {e} = {base / min(walls[e]):.2f}x")
+    print("values (identical for every engine): " + ", ".join(f"{k}={v:.6e}" for k, v in first[engines[0]].items()))
 
-    n_target = int(METRO_SAMPLES_PER_FACE * max(mesh.n_faces, noised.n_faces))
-    t0 = time.perf_counter()
-    s1, s2 = metro_sample_points(mesh, n_target), metro_sample_points(noised, n_target)
-    t1 = time.perf_counter()
-    _two_way_distances(mesh, noised, s1, s2)
-    t2 = time.perf_counter()
-    print(f"  split: sampling {t1 - t0:.3f} s ({len(s1)} + {len(s2)} samples), distances {t2 - t1:.3f} s")
-    print("values: " + ", ".join(f"{k}={v:.6e}" for k, v in d.items()))
+    if args.split:
+        n_target = int(METRO_SAMPLES_PER_FACE * max(mesh.n_faces, other.n_faces))
+        samples = metro_sample_points(mesh, n_target)
+        grid_a = D._grid(mesh)
+        order_a = D._sample_order(mesh, samples, grid_a)
+        parts = {}
+        t = time.perf_counter()
+        samples_b = metro_sample_points(other, n_target)
+        parts["Metro sampling of the attacked mesh"] = time.perf_counter() - t
+        t = time.perf_counter()
+        grid_b = D.CellGrid(other.vertices, other.faces)
+        parts["grid of the attacked mesh"] = time.perf_counter() - t
+        t = time.perf_counter()
+        fwd = grid_b.squared_distances(samples, order_a)
+        parts[f"forward search ({len(samples)} samples)"] = time.perf_counter() - t
+        t = time.perf_counter()
+        order_b = grid_a.order(samples_b)
+        parts["cell order of the attacked samples"] = time.perf_counter() - t
+        t = time.perf_counter()
+        bwd = grid_a.squared_distances(samples_b, order_b)
+        parts[f"backward search ({len(samples_b)} samples)"] = time.perf_counter() - t
+        for k, v in parts.items():
+            print(f"  split: {k}: {v:.3f} s")
+        print(f"  handed to libigl: {int(np.isnan(fwd).sum())} forward, {int(np.isnan(bwd).sum())} backward")
 
 
 if __name__ == "__main__":

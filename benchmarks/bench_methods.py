@@ -20,6 +20,9 @@ Timings, each the best of ``--repeat`` calls with the method's defaults:
   method setting of a model embeds the same cached original, whose topology is then cached);
 - ``extract``: ``method.extract(watermarked, record, original)``, the watermarked mesh itself (same
   connectivity: index correspondence, the case of every attack that keeps the vertices);
+- ``check``: the self-check that ``meshmark embed`` and the sweep run after every embedding
+  (``watermark.selfcheck.check_embedding``, storage float32: one rounding and one extraction; the
+  embed figures above do not include it);
 - ``tracemalloc`` peaks of one cold embed and one extract (a separate pass: tracing slows the
   code, so these calls are not timed).
 
@@ -119,6 +122,9 @@ def worker(spec: str, method_name: str, repeat: int) -> dict:
     original = fresh()
     method.extract(wm, record, original)  # the original's cached properties, as in a sweep
     t_extract, res = _best(lambda: method.extract(wm, record, original), repeat)
+    from watermark.selfcheck import check_embedding
+
+    t_check, _ = _best(lambda: check_embedding(method, original, wm, record, "float32"), repeat)
     peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
     load1 = os.getloadavg()[0]
 
@@ -132,7 +138,7 @@ def worker(spec: str, method_name: str, repeat: int) -> dict:
     return {
         "model": base.name, "spec": spec, "method": method_name,
         "n_vertices": base.n_vertices, "n_faces": base.n_faces,
-        "embed_s": t_embed, "embed_warm_s": t_warm, "extract_s": t_extract, "rho": float(res.rho),
+        "embed_s": t_embed, "embed_warm_s": t_warm, "extract_s": t_extract, "check_s": t_check, "rho": float(res.rho),
         "rss_loaded_mib": rss_loaded, "peak_rss_mib": peak_rss,
         "tracemalloc_embed_mib": embed_peak, "tracemalloc_extract_mib": extract_peak,
         "loadavg_start": load0, "loadavg_end": load1, "repeat": repeat,
@@ -174,7 +180,7 @@ def main(argv=None) -> int:
                       + (f"embed {r['embed_s']:.4f} s, extract {r['extract_s']:.4f} s, load average "
                          f"{r['loadavg_start']:.2f}" if "error" not in r else f"ERROR {r['error']}"), flush=True)
     print(f"{'model':>40} {'method':>15} {'vertices':>9} {'embed s':>8} {'warm s':>7} {'extract s':>9} "
-          f"{'peak RSS':>9} {'(loaded)':>9} {'tm embed':>9} {'tm extr':>8}  load avg")
+          f"{'check s':>8} {'peak RSS':>9} {'(loaded)':>9} {'tm embed':>9} {'tm extr':>8}  load avg")
     rows = []
     for (spec, method), rs in runs.items():
         good = [r for r in rs if "error" not in r]
@@ -183,7 +189,7 @@ def main(argv=None) -> int:
             print(f"{spec[-40:]:>40} {method:>15} ERROR {rs[-1]['error']}")
             continue
         r = dict(good[0])
-        for k in ("embed_s", "embed_warm_s", "extract_s"):
+        for k in ("embed_s", "embed_warm_s", "extract_s", "check_s"):
             r[k] = min(x[k] for x in good)  # best of every call of every round
         for k in ("peak_rss_mib", "rss_loaded_mib", "tracemalloc_embed_mib", "tracemalloc_extract_mib"):
             r[k] = max(x[k] for x in good)
@@ -192,7 +198,8 @@ def main(argv=None) -> int:
         r["rounds"] = len(good)
         rows.append(r)
         print(f"{r['model'][:40]:>40} {method:>15} {r['n_vertices']:>9} {r['embed_s']:>8.4f} "
-              f"{r['embed_warm_s']:>7.4f} {r['extract_s']:>9.4f} {r['peak_rss_mib']:>7.0f}Mi "
+              f"{r['embed_warm_s']:>7.4f} {r['extract_s']:>9.4f} "
+              f"{r['check_s']:>8.4f} {r['peak_rss_mib']:>7.0f}Mi "
               f"{r['rss_loaded_mib']:>7.0f}Mi {r['tracemalloc_embed_mib']:>7.0f}Mi "
               f"{r['tracemalloc_extract_mib']:>6.0f}Mi  {r['loadavg_start']:.2f}-{r['loadavg_end']:.2f}",
               flush=True)

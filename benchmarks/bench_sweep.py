@@ -1,7 +1,7 @@
 """Sweep throughput (cells per second) with 1 and N workers, Dask, a resumed run, and where the time goes.
 
     /work/venv/bin/python benchmarks/bench_sweep.py [CONFIG] [--jobs 1,2] [--threads 1|auto]
-        [--dask] [--resume] [--repeat N] [--profile OUT.pstats]
+        [--dask] [--resume] [--repeat N] [--profile OUT.pstats] [--compare REV]
 
 CONFIG defaults to configs/wang2010-quick.yaml. Every measurement runs in a fresh Python process
 (nothing cached, native thread pools not started: each run loads its models and builds their
@@ -15,6 +15,12 @@ CSV, tables or plots: the sweep itself); the figure kept is the best of ``--repe
 - ``--dask``: the same sweep on a Dask ``LocalCluster`` of the largest ``--jobs`` workers, cluster
   start-up included (``executor: dask`` without a scheduler), against the local pool: the two
   run in turns ``--repeat`` times and the best of each is compared.
+- ``--compare REV`` (e.g. ``HEAD``): the same sweep with revision REV's code against the working
+  tree's, in the same run: REV is checked out by ``git worktree add --detach`` into a temporary
+  folder (removed again with ``git worktree remove``) and put first on ``PYTHONPATH`` of its child
+  processes (the installed dependencies are the current ones). The two run in turns, the largest
+  ``--jobs``, ``--repeat`` times each; prints both walls (best of each), the ratio, and whether the
+  rows are identical apart from the timing columns (on the columns both revisions write).
 - ``--resume``: ``meshmark run CONFIG --out TMP --quiet`` twice, each in its own process, timed
   from the outside (interpreter start-up, imports, CSV, report and plots included); the second
   run finds every cell stored.
@@ -106,7 +112,12 @@ def stage_sums(rows: list[dict]) -> dict[str, float]:
 def child(spec: dict) -> dict:
     """One measurement in this (fresh) process: make_plan, then execute, timed."""
     from bench.config import load_config
-    from bench.runner import execute, make_plan
+    from bench.runner import make_plan
+
+    try:
+        from bench.sweep import execute
+    except ImportError:  # revisions before bench.sweep (--compare with an older REV)
+        from bench.runner import execute
 
     cfg_path = Path(spec["config"])
     cfg, _ = load_config(cfg_path)
@@ -120,6 +131,9 @@ def child(spec: dict) -> dict:
         rows = execute(plan, cfg, spec["jobs"], progress=False, executor=spec.get("executor", "local"),
                        threads=spec.get("threads"))
         wall = time.perf_counter() - t
+    if spec.get("rows_out"):  # every column but the timing ones, for --compare
+        with open(spec["rows_out"], "w") as fh:
+            json.dump([{k: v for k, v in r.items() if not _timing(k)} for r in rows], fh, default=str)
     out = {"wall": wall, "make_plan": t_plan, "cells": plan.n_cells, "rows": len(rows),
            "errors": sum(r.get("status") != "ok" for r in rows), "load": [load0, os.getloadavg()[0]]}
     if spec.get("timers"):
@@ -143,14 +157,20 @@ def child(spec: dict) -> dict:
     return out
 
 
-def measure(config: str, jobs: int, threads: str, repeat: int, **extra) -> dict:
-    """The best of ``repeat`` child runs (fresh processes)."""
+def _timing(column: str) -> bool:
+    return column.startswith("t_") and column.endswith("_s")
+
+
+def measure(config: str, jobs: int, threads: str, repeat: int, pythonpath: str | None = None, **extra) -> dict:
+    """The best of ``repeat`` child runs (fresh processes); ``pythonpath``: the code to run."""
     from bench.executors import THREAD_VARIABLES
 
     best = None
     for _ in range(repeat):
         spec = dict(config=config, jobs=jobs, threads=None if threads == "auto" else int(threads), **extra)
         env = dict(os.environ)
+        if pythonpath:
+            env["PYTHONPATH"] = os.pathsep.join([pythonpath] + [p for p in [env.get("PYTHONPATH")] if p])
         if jobs == 1 and extra.get("executor", "local") == "local":  # the sweep runs in the child itself
             n = spec["threads"] or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count())
             env.update({v: str(n) for v in THREAD_VARIABLES})
@@ -184,6 +204,63 @@ def resume(config: str, jobs: int, threads: str) -> tuple[float, float]:
         return walls[0], walls[1]
 
 
+WARM_UP = """
+import numpy as np, trimesh
+from watermark.mesh import Mesh
+from bench.metrics.distance import surface_distance
+s = trimesh.creation.icosphere(subdivisions=2)
+a = Mesh(s.vertices, s.faces)
+surface_distance(a, a.with_vertices(a.vertices * 1.01))
+"""
+
+
+def compare(config: str, rev: str, jobs: int, threads: str, repeat: int) -> None:
+    """Revision ``rev``'s code against the working tree's, in turns, in this run (``--compare``)."""
+    tmp = Path(tempfile.mkdtemp(prefix="meshmark-compare-"))
+    tree = tmp / "rev"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), rev], check=True,
+                   capture_output=True, text=True)
+    try:
+        commit = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], check=True,
+                                capture_output=True, text=True).stdout.strip()
+        # the working tree's compiled kernels (numba, cached on disk) are built once before timing,
+        # as any install does on its first run
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-c", WARM_UP], cwd=ROOT, check=True, capture_output=True, text=True)
+        print(f"  compile/cache warm-up of the working tree: {time.perf_counter() - t:.1f} s", flush=True)
+        best: dict[str, dict] = {}
+        rows: dict[str, list] = {}
+        for i in range(repeat):
+            for label, path in ((f"{rev} ({commit})", str(tree)), ("working tree", str(ROOT))):
+                rows_out = tmp / f"rows-{len(rows)}.json"
+                r = measure(config, jobs, threads, 1, pythonpath=path, rows_out=str(rows_out))
+                rows.setdefault(label, json.loads(rows_out.read_text()))
+                print(line(f"{label}, --jobs {jobs}", r), flush=True)
+                if label not in best or r["wall"] < best[label]["wall"]:
+                    best[label] = r
+        (old_label, old), (new_label, new) = best.items()
+        print(f"  {old_label}: {old['wall']:.1f} s; working tree: {new['wall']:.1f} s; "
+              f"ratio {old['wall'] / new['wall']:.2f}x (best of {repeat} each, in turns)")
+        a, b = rows[old_label], rows[new_label]
+        cols_a, cols_b = set().union(*map(set, a)) if a else set(), set().union(*map(set, b)) if b else set()
+        common = sorted(cols_a & cols_b)
+        moved = {k: sum(x.get(k) != y.get(k) for x, y in zip(a, b)) for k in common}
+        moved = {k: n for k, n in moved.items() if n}
+        same = len(a) == len(b) and not moved
+        print(f"  rows identical apart from the timing columns: {'yes' if same else 'NO'} ({len(a)} and {len(b)} "
+              f"rows, {len(common)} common columns"
+              + (f"; columns that differ (rows): {', '.join(f'{k} ({n})' for k, n in moved.items())}" if moved else "")
+              + (f"; only in {rev}: {', '.join(sorted(cols_a - cols_b))}" if cols_a - cols_b else "")
+              + (f"; only in the working tree: {', '.join(sorted(cols_b - cols_a))}" if cols_b - cols_a else "")
+              + ")")
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False,
+                       capture_output=True)
+        import shutil
+
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("config", nargs="?", default=str(ROOT / "configs" / "wang2010-quick.yaml"))
@@ -193,6 +270,8 @@ def main(argv=None) -> int:
     ap.add_argument("--resume", action="store_true", help="also time a first and a resumed 'meshmark run'")
     ap.add_argument("--repeat", type=int, default=1, help="runs per measurement; the best is kept")
     ap.add_argument("--profile", metavar="OUT", help="also profile one --jobs 1 pass with cProfile into OUT")
+    ap.add_argument("--compare", metavar="REV", help="time git revision REV's code against the working tree's, in turns, at the "
+                    "largest --jobs (instead of the --jobs runs)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
@@ -204,6 +283,9 @@ def main(argv=None) -> int:
     print(f"{args.config}: {os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f}; "
           f"threads per worker: {args.threads}", flush=True)
     walls = {}
+    if args.compare:  # only the comparison (and --resume), at the largest --jobs
+        compare(config, args.compare, max(jobs_list), args.threads, args.repeat)
+        jobs_list = []
     for jobs in jobs_list:
         r = measure(config, jobs, args.threads, args.repeat, timers=jobs == 1,
                     profile=args.profile if jobs == 1 else None)
@@ -213,7 +295,7 @@ def main(argv=None) -> int:
         for jobs, r in walls.items():
             if jobs != 1:
                 print(f"  speed-up --jobs {jobs} / --jobs 1: {walls[1]['wall'] / r['wall']:.2f}x")
-    if args.dask:  # local and dask in turns (the machine's speed drifts), the best of each
+    if args.dask and jobs_list:  # local and dask in turns (the machine's speed drifts), the best of each
         jobs = max(jobs_list)
         local, dask = walls.get(jobs), None
         for i in range(args.repeat):
@@ -226,7 +308,7 @@ def main(argv=None) -> int:
             dask = r if dask is None or r["wall"] < dask["wall"] else dask
         print(f"  dask / local pool, {jobs} workers (best of each): {dask['wall'] / local['wall']:.3f}")
     if args.resume:
-        jobs = max(jobs_list)
+        jobs = max(int(j) for j in args.jobs.split(","))
         first, again = resume(config, jobs, args.threads)
         print(f"  meshmark run, first: {first:.1f} s; resumed (every cell stored): {again:.2f} s = "
               f"{100 * again / first:.1f} % of the first (load average {os.getloadavg()[0]:.2f})")

@@ -6,12 +6,31 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
 
 
+#: every similarity transform (and the file attack) a method must survive exactly: (attack, level)
+SIMILARITIES = [
+    ("rotate", {"degrees": 37.0, "axis": [0.3, -0.5, 0.8]}),
+    ("rotate", {"degrees": -120.0, "axis": "random", "center": "centroid"}),
+    ("translate", {"offset": [0.4, -1.3, 2.0]}),
+    ("scale", {"factor": 0.37}),
+    ("scale", {"factor": 3.1, "center": "centroid"}),
+    ("similarity", {}),
+    ("reorder", {}),
+]
+
+
 def shared_path(*parts) -> Path:
     """A file under ../shared, or skip the test with the reason."""
     p = SHARED.joinpath(*parts)
     if not p.exists():
         pytest.skip(f"{p} is absent (../shared is not beside the repository)")
     return p
+
+
+@pytest.fixture(scope="session")
+def cow():
+    from watermark.mesh import load_mesh
+
+    return load_mesh("pymeshlab:cow")
 
 
 @pytest.fixture(scope="session")

@@ -145,7 +145,9 @@ def test_reordered_vertices_are_resynchronised(bunny, embedded):
     inv = np.argsort(perm)
     shuffled = Mesh(wm.vertices[perm], inv[wm.faces])
     r = METHOD.extract(shuffled, rec, bunny)
-    assert r.extra["resample"] == "nearest" and r.rho > 0.98
+    assert r.extra["resample"] == "permutation" and r.rho == 1.0  # exact (issue 16)
+    near = METHOD.extract(shuffled, dict(rec, params=dict(rec["params"], resample="nearest")), bunny)
+    assert near.extra["resample"] == "nearest" and near.rho > 0.98
 
 
 def test_unreachable_capacity_names_the_largest(bunny):

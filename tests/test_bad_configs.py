@@ -56,7 +56,7 @@ FIX_STRICT = ("bench/config.py _Strict.model_config: add strict=True (pydantic's
 # id -> (config text, substrings the one-line message must hold [after the config path])
 CASES = {
     "unknown_top_key": (_with(modles="[pymeshlab:bunny]"),
-                        ["modles: unknown key; allowed: name, output, seed, trials, jobs, models, methods"]),
+                        ["modles: unknown key; allowed: name, plugins, output, seed, trials, jobs, models, methods"]),
     "unknown_attack": (_with(attacks="[{name: noise_unifrom}]"),
                        ["attacks.0: unknown attack 'noise_unifrom' (did you mean 'noise_uniform'?); known: chain,"]),
     "unknown_method": (_with(methods="[{name: averge_normal}]"),
@@ -96,7 +96,7 @@ CASES = {
     "out_of_range_key_count": (_with(keys="0"), ["keys", "a key count must be in [1, 10000]"]),
     "nan_level": (_with(attacks="[{name: noise_uniform, levels: {amplitude: .nan}}]"),
                   ["attacks.0: attack noise_uniform: parameter 'amplitude' must be a finite number"]),
-    "empty_methods": (_with(methods="[]"), ["methods: List should have at least 1 item"]),
+    "empty_methods": (_with(methods="[]"), ["methods: a sweep needs at least one method"]),
     "empty_attacks": (_with(attacks="[]"), ["attacks: List should have at least 1 item"]),
     "empty_models": (_with(models="[]"), ["models: List should have at least 1 item"]),
     "empty_keys": (_with(keys="[]"), ["keys: Value error, keys must be a non-empty list"]),

@@ -20,7 +20,7 @@ from attacks import apply_attack, list_attacks
 from bench.cli import main
 from bench.metrics import measure
 from watermark.base import get_method
-from watermark.errors import MeshError, MeshmarkError
+from watermark.errors import EmbeddingError, MeshError, MeshmarkError
 from watermark.mesh import Mesh, clean_arrays, load_mesh, load_mesh_with_report, save_mesh
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -329,6 +329,10 @@ def test_attack_handles_awkward_meshes(attack):
 def test_method_handles_awkward_meshes(method):
     m = get_method(method)
     for name, mesh in AWKWARD.items():
+        if method == "average_normal" and name == "planar":  # sin(beta) = 0 everywhere: refused (issue 16)
+            with pytest.raises(EmbeddingError, match="planar"):
+                m.embed(mesh, 11, **METHOD_PARAMS[method])
+            continue
         wm, record = m.embed(mesh, 11, **METHOD_PARAMS[method])
         assert np.isfinite(wm.vertices).all(), name
         assert _all_finite(measure(["mrms", "hausdorff", "msdm2"], mesh, wm)), name
@@ -341,8 +345,7 @@ def test_method_handles_awkward_meshes(method):
             assert -1.0 <= res.rho <= 1.0
         rho = m.extract(wm, record, mesh).rho
         if method == "average_normal":
-            if name != "planar":  # a flat mesh has sin(beta) = 0 everywhere: nothing moves
-                assert rho == 1.0, name
+            assert rho == 1.0, name
         elif record["converged"] and not record["failed_bins"]:
             assert rho == 1.0, name
         else:  # e.g. the fin of nonmanifold_edge sticks out: most norm bins are empty
@@ -354,6 +357,10 @@ def test_methods_on_awkward_files(name):
     mesh = load_mesh(BAD / name)
     for method, params in METHOD_PARAMS.items():
         m = get_method(method)
-        wm, record = m.embed(mesh, 4, **params)  # none of them is refused
+        if method == "average_normal" and name == "awkward_planar.obj":  # refused (issue 16)
+            with pytest.raises(EmbeddingError, match="planar"):
+                m.embed(mesh, 4, **params)
+            continue
+        wm, record = m.embed(mesh, 4, **params)  # none of the others is refused
         res = m.extract(wm, record, mesh)
         assert _all_finite(res.to_dict()), (method, res)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from watermark.mesh import load_mesh
+from watermark.mesh import load_mesh, load_mesh_as_given
 
 
 def meshmark(*args, cwd=None):
@@ -109,10 +109,12 @@ def test_distortion_writes_the_msdm2_local_map(tmp_path):
 
     tm = trimesh.load(ply, process=False)
     local = tm.metadata["_ply_raw"]["vertex"]["data"]["msdm2"]
-    a, b = load_mesh("pymeshlab:cow"), load_mesh(noisy)
+    a, b = load_mesh_as_given("pymeshlab:cow"), load_mesh_as_given(noisy)  # what `distortion` measures
     res = msdm2(b.vertices, b.faces, a.vertices, a.faces)
     assert np.allclose(local, res["local_x"], rtol=1e-6)  # float32 in the file
     assert out["msdm2"] == pytest.approx(res["msdm2"])
-    # the global value is the cube-mean of the local ones (Lavoue 2011)
-    assert res["x_to_y"] == pytest.approx(np.mean(res["local_x"] ** 3) ** (1 / 3), rel=1e-9)
+    # the global value is the cube-mean of the local ones (Lavoue 2011), those of the vertex copies
+    # MEPP2's reader makes included (docs/msdm2.md)
+    every = np.concatenate([res["local_x"], res["local_x_copies"]])
+    assert res["x_to_y"] == pytest.approx(np.mean(every ** 3) ** (1 / 3), rel=1e-9)
     assert len(tm.vertices) == b.n_vertices and np.ptp(tm.visual.vertex_colors[:, :3]) > 0

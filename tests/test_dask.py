@@ -17,7 +17,7 @@ distributed = pytest.importorskip("distributed")
 
 from bench.cli import main  # noqa: E402
 from bench.results import rows_to_csv  # noqa: E402
-from bench.runner import COLUMNS, TIMING_COLUMNS  # noqa: E402
+from bench.results import COLUMNS, TIMING_COLUMNS  # noqa: E402
 
 CONFIG = """\
 name: dask

@@ -13,18 +13,23 @@ import numpy as np
 import pytest
 
 from bench.metrics.distance import metro_sample_points, surface_distance
-from watermark.mesh import Mesh, load_mesh
+from watermark.mesh import Mesh, load_mesh, load_mesh_as_given, load_mesh_with_report
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 METRO_TSV = SHARED / "reference" / "metro" / "values.tsv"
+# the Dragon rows (issue 18) are kept apart in hard.tsv; ../shared is read-only, so both are read
+METRO_HARD_TSV = SHARED / "reference" / "metro" / "hard.tsv"
 PAIRS = SHARED / "reference" / "pairs"
+COW = SHARED / "models" / "cow_classic_viewpoint_2904v_5804f_mepp2.off"
 
 
 def _metro_rows() -> list[dict]:
-    if not METRO_TSV.is_file():
-        return []
-    with open(METRO_TSV, newline="") as fh:
-        return list(csv.DictReader(fh, delimiter="\t"))
+    rows = []
+    for path in (METRO_TSV, METRO_HARD_TSV):
+        if path.is_file():
+            with open(path, newline="") as fh:
+                rows += list(csv.DictReader(fh, delimiter="\t"))
+    return rows
 
 
 METRO_ROWS = _metro_rows()
@@ -33,7 +38,8 @@ needs_shared = pytest.mark.skipif(not METRO_ROWS, reason=f"reference values not 
 
 @functools.lru_cache(maxsize=None)
 def _ours(original: str, attacked: str) -> dict:
-    return surface_distance(load_mesh(PAIRS / original), load_mesh(PAIRS / attacked))
+    # metrics measure the files as given, as Metro reads them (no merging, nothing dropped)
+    return surface_distance(load_mesh_as_given(PAIRS / original), load_mesh_as_given(PAIRS / attacked))
 
 
 def _ids(rows):
@@ -49,7 +55,7 @@ def test_matches_metro(row):
     if mrms == 0.0:  # midpoint subdivision: the same surface
         assert d["mrms"] < 1e-6
     else:
-        assert d["mrms"] == pytest.approx(mrms, rel=0.05)
+        assert d["mrms"] == pytest.approx(mrms, rel=1e-3)  # issue 18: within 0.1 % of Metro
     if hausdorff == 0.0:
         assert d["hausdorff"] < 1e-6
     else:
@@ -62,8 +68,87 @@ def test_reproduces_metro_sampling(row):
     """Metro's default sampling is deterministic and reproduced: agreement to Metro's printed digits."""
     d = _ours(row["original"], row["attacked"])
     for ours, metro in (("rms_fwd", "rms_fwd_rel"), ("rms_bwd", "rms_bwd_rel"), ("hausdorff", "hausdorff_rel")):
+        if ours == "rms_fwd" and row["attacked"] in FWD_KNOWN_OFF:
+            continue  # see test_forward_rms_on_quantized_dragon
         if float(row[metro]) > 0:
             assert d[ours] == pytest.approx(float(row[metro]), rel=5e-4), ours
+
+
+# Open (issue 18, reported to the distance module's owner): on the quantized Dragon the forward
+# RMS (samples on the original, distances to the quantized copy with its zero-area faces) is
+# above Metro's (q11 +0.37 %, q9 +8.3 %); the backward RMS, the MRMS (their maximum) and the
+# Hausdorff distance agree, with either loading.
+FWD_KNOWN_OFF = {"dragon__q11.off", "dragon__q9.off"}
+
+
+@needs_shared
+@pytest.mark.xfail(strict=True, reason="forward RMS on the quantized Dragon is above Metro's (open)")
+@pytest.mark.parametrize("attacked", sorted(FWD_KNOWN_OFF))
+def test_forward_rms_on_quantized_dragon(attacked):
+    row = next(r for r in METRO_ROWS if r["attacked"] == attacked)
+    d = _ours(row["original"], row["attacked"])
+    assert d["rms_fwd"] == pytest.approx(float(row["rms_fwd_rel"]), rel=5e-4)
+
+
+def _quantized(v: np.ndarray, bits: int) -> np.ndarray:
+    """Per-axis quantization to a 2^bits grid over the bounding box, nearest node."""
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    step = (hi - lo) / (2 ** bits - 1)
+    return lo + np.round((v - lo) / step) * step
+
+
+# vcglib Metro (c94ef4e, default sampling, on copies scaled to a diagonal of 1000, max of the two
+# RMS divided back by 1000 and by the diagonal) on the classic cow and its quantized copies
+# written by _quantized with 17 significant digits. Loaded as given, ours is within 0.001 %;
+# with the repairing loader (one duplicated vertex merged) it was 0.024 % / 0.031 % high.
+COW_METRO = {9: 2.264350e-04, 11: 5.827500e-05}
+
+
+@pytest.mark.skipif(not COW.is_file(), reason=f"{COW} is absent")
+@pytest.mark.parametrize("bits", sorted(COW_METRO))
+def test_cow_as_given_matches_metro(bits, tmp_path):
+    cow = load_mesh_as_given(COW)
+    assert cow.n_vertices == 2904  # the duplicated vertex is kept (the repairing loader merges it)
+    assert load_mesh(COW).n_vertices == 2903
+    path = tmp_path / "cow_q.off"
+    q = _quantized(cow.vertices, bits)
+    with open(path, "w") as fh:
+        fh.write(f"OFF\n{len(q)} {cow.n_faces} 0\n")
+        fh.writelines("%.17g %.17g %.17g\n" % tuple(p) for p in q)
+        fh.writelines("3 %d %d %d\n" % tuple(t) for t in cow.faces)
+    d = surface_distance(cow, load_mesh_as_given(path))
+    assert d["mrms"] == pytest.approx(COW_METRO[bits], rel=1e-4)
+
+
+@pytest.mark.skipif(not (PAIRS / "dragon__q9.off").is_file(), reason=f"{PAIRS} is absent")
+def test_as_given_loading_keeps_the_file():
+    """The metric loading returns the OFF file's arrays exactly (parsed here independently)."""
+    path = PAIRS / "dragon__q9.off"
+    lines = path.read_text().split("\n")
+    nv, nf = (int(x) for x in lines[1].split()[:2])
+    v = np.array([[float(x) for x in ln.split()] for ln in lines[2:2 + nv]])
+    f = np.array([[int(x) for x in ln.split()[1:4]] for ln in lines[2 + nv:2 + nv + nf]])
+    m = load_mesh_as_given(path)
+    np.testing.assert_array_equal(m.vertices, v)
+    np.testing.assert_array_equal(m.faces, f)
+    # the repairing loader (for embedding) measures another mesh: 672 vertices merged
+    assert load_mesh(path).n_vertices == nv - 672
+
+
+def test_as_given_loading_keeps_degenerate_input(tmp_path):
+    path = tmp_path / "bad.off"
+    # vertex 4 duplicates vertex 0; a quad; a face with a repeated corner; a duplicate face;
+    # vertex 5 is used by no face
+    path.write_text("OFF\n6 5 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n0 0 0\n5 5 5\n"
+                    "4 0 1 2 3\n3 0 2 4\n3 1 1 2\n3 0 1 2\n3 4 1 2\n")
+    m, report = load_mesh_with_report(path, repair=False)
+    assert m.n_vertices == 6
+    np.testing.assert_array_equal(m.faces, [[0, 1, 2], [0, 2, 3], [0, 2, 4], [1, 1, 2], [0, 1, 2], [4, 1, 2]])
+    assert len(report.repairs) == 1 and report.repairs[0].startswith("triangulated")
+    repaired = load_mesh(path)
+    assert repaired.n_vertices == 4 and repaired.n_faces == 2
+    d = surface_distance(m, m)
+    assert d["mrms"] == 0.0 and d["hausdorff"] == 0.0
 
 
 # -- synthetic meshes (no shared data needed) -----------------------------------------------------

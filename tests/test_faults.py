@@ -23,7 +23,8 @@ from attacks.registry import ATTACKS, attack
 from bench import results as results_mod
 from bench.cli import main
 from bench.config import load_config
-from bench.runner import execute, make_plan
+from bench.runner import make_plan
+from bench.sweep import execute
 from watermark import mesh as mesh_mod
 from watermark.errors import MeshmarkError
 from watermark.mesh import Mesh, load_mesh, save_mesh

@@ -12,6 +12,8 @@ from bench.metrics.msdm2 import msdm2, msdm2_directed
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 REF = SHARED / "reference"
 REF_TABLE = REF / "msdm2" / "values.tsv"
+# the Dragon rows of issue 18 are kept apart in hard.tsv; ../shared is read-only, so both are read
+REF_HARD = REF / "msdm2" / "hard.tsv"
 needs_shared = pytest.mark.skipif(
     not REF_TABLE.is_file(), reason=f"reference data not available ({REF_TABLE} is absent)"
 )
@@ -20,14 +22,19 @@ needs_shared = pytest.mark.skipif(
 def _ref_rows():
     if not REF_TABLE.is_file():  # one placeholder, skipped by needs_shared with its reason
         return [pytest.param(None, id="no-reference-data")]
-    with open(REF_TABLE, newline="") as fh:
-        return list(csv.DictReader(fh, delimiter="\t"))
+    rows = []
+    for path in (REF_TABLE, REF_HARD):
+        if path.is_file():
+            with open(path, newline="") as fh:
+                rows += list(csv.DictReader(fh, delimiter="\t"))
+    return rows
 
 
 def _load(path):
-    from watermark.mesh import load_mesh
+    """The file as given (no repair), as MEPP2 and Metro read it."""
+    from watermark.mesh import load_mesh_as_given
 
-    m = load_mesh(path)
+    m = load_mesh_as_given(path)
     return m.vertices, m.faces
 
 
@@ -54,6 +61,38 @@ def _noisy(v, amp, seed=0):
     return v + rng.uniform(-amp * dbar, amp * dbar, v.shape)
 
 
+def degenerate_cases() -> dict:
+    """Three degenerate meshes, each with the clean mesh it is measured against.
+
+    The bumpy sphere on a 2^-10 grid (exact in binary, no two vertices coincide). Four faces with
+    disjoint corners (a, b, c) are then broken: ``zero_area`` moves c to the midpoint of a and b
+    (exactly collinear: the cross product is 0), ``coincident`` moves c onto a (a zero-length edge
+    and a zero-area face), ``nonmanifold`` adds a fin (a, b, d) on two of them (a third face on
+    edge a-b, using the directed edge a -> b a second time). Returns
+    ``{name: (v, f, v_clean, f_clean)}``.
+    """
+    v, f = _sphere(3)
+    v = np.round(v * 1024.0) / 1024.0
+    assert len(np.unique(v, axis=0)) == len(v)
+    picks = [0, 300, 600, 900]
+    corners = f[picks]
+    assert len(np.unique(corners)) == corners.size  # disjoint
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    out = {}
+    vz = v.copy()
+    vz[c] = (v[a] + v[b]) / 2
+    out["zero_area"] = (vz, f, v, f)
+    vc = v.copy()
+    vc[c] = v[a]
+    out["coincident"] = (vc, f, v, f)
+    mid = (v[a[:2]] + v[b[:2]]) / 2
+    d = mid * 1.05
+    vn = np.concatenate([v, d])
+    fn = np.concatenate([f, np.c_[a[:2], b[:2], len(v) + np.arange(2)]])
+    out["nonmanifold"] = (vn, fn, v, f)
+    return out
+
+
 @pytest.fixture(scope="module")
 def pair():
     v, f = _sphere(3)
@@ -78,6 +117,72 @@ def test_reference_values(row):
     assert _close(res["msdm2"], ref_sym), msg
     assert res["local_x"].shape == (len(va),)
     assert res["local_y"].shape == (len(vo),)
+
+
+# MEPP2's example_msdm2 (d977d05, CGAL 5.5.1, Eigen 3.4, g++ -O2) on degenerate_cases(), written
+# as OFF with 17 significant digits: deg_to_orig (the degenerate mesh's vertices projected on the
+# clean one) and orig_to_deg, and the vertex and face counts its reader reported.
+MEPP2_DEGENERATE = {
+    "zero_area": (0.20918786699324071, 0.19532767738596868, 642, 1280),
+    "coincident": (0.2280724835495547, 0.22136901509739318, 642, 1280),
+    "nonmanifold": (0.1068019691402739, 1.3430896929308722e-16, 648, 1282),
+}
+
+
+@pytest.mark.parametrize("name", sorted(MEPP2_DEGENERATE))
+def test_degenerate_meshes_match_mepp2(name):
+    """Zero-area faces, coincident vertices, a non-manifold edge: finite values, as MEPP2's.
+
+    zero_area / coincident: MEPP2 integrates the edges of a zero-area face (NaN unit normal) and
+    zero-length edges as NaN; the whole tensor is NaN, Eigen fails, the curvature is 0 (ours to
+    1e-9). nonmanifold: MEPP2's reader gives the fins' corners new copies (648 vertices); 0.4 %
+    remains (not traced further; within the reference tolerance).
+    """
+    from bench.metrics.msdm2 import mepp2_surface
+
+    v, f, vc, fc = degenerate_cases()[name]
+    d2o, o2d, nv, nf = MEPP2_DEGENERATE[name]
+    v2, f2, copied = mepp2_surface(v, f)
+    assert (len(v2), len(f2)) == (nv, nf)
+    np.testing.assert_array_equal(v2[len(v):], v[copied])
+    res = msdm2(v, f, vc, fc)
+    assert np.all(np.isfinite(res["local_x"])) and np.all(np.isfinite(res["local_y"]))
+    assert res["local_x"].shape == (len(v),)
+    assert _close(res["x_to_y"], d2o) and _close(res["y_to_x"], o2d), (res["x_to_y"], res["y_to_x"])
+    if name != "nonmanifold":
+        assert res["x_to_y"] == pytest.approx(d2o, rel=1e-9)
+        assert res["y_to_x"] == pytest.approx(o2d, rel=1e-9)
+
+
+def test_zero_area_face_zeroes_curvature():
+    """The vertices whose curvature neighbourhood holds an edge of a zero-area face get 0 (MEPP2:
+    a NaN tensor); the rest keep a positive curvature on the bumpy sphere."""
+    from bench.metrics.msdm2 import _Prep
+
+    v, f, _, _ = degenerate_cases()["zero_area"]
+    p = _Prep(v, f)
+    r = 0.002 * p.maxdim
+    k = p.curvatures([r])[r]
+    flat = np.flatnonzero(np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1) == 0)
+    assert len(flat) == 4
+    # a centre integrates all its own edges, so every corner of a flat face meets a NaN edge
+    zero = np.flatnonzero(k == 0)
+    assert set(np.unique(f[flat])) <= set(zero)
+    assert np.all(k[np.setdiff1d(np.arange(len(v)), zero)] > 0)
+
+
+@needs_shared
+def test_mepp2_reader_copies_on_dragon_qem50():
+    """MEPP2's reader reports '77 vertices duplicated' and 25087 vertices / 50000 faces for
+    dragon__qem50.off (non-manifold edges and 19 duplicate faces); the quantized copies need none."""
+    from bench.metrics.msdm2 import mepp2_surface
+
+    v, f = _load(REF / "pairs" / "dragon__qem50.off")
+    v2, f2, copied = mepp2_surface(v, f)
+    assert (len(v2), len(f2), len(copied)) == (25087, 50000, 77)
+    v, f = _load(REF / "pairs" / "dragon__q9.off")
+    v2, f2, copied = mepp2_surface(v, f)
+    assert len(copied) == 0 and np.array_equal(v2, v) and np.array_equal(f2, f)
 
 
 @needs_shared

@@ -18,7 +18,8 @@ models: [pymeshlab:cow]
 methods:
   - name: average_normal
     params: {alpha: 0.05, capacity: 0.05}
-  - name: cho2007_mean
+  - name: cho2007_mean  # 64 bins on the 2.9 k-vertex cow: the outer bin cannot move for some keys
+    params: {n_bits: 32}  # (the embedding's self-check refuses those), 32 bins embed for this key
 keys: 1
 attacks:
   - name: none
@@ -90,7 +91,7 @@ def test_report_of_a_missing_run_is_a_user_error(tmp_path, capsys):
 def test_baseline_capacity_and_robustness_columns(run_dirs):
     d = report.prepare(read_results(run_dirs[0] / "results.csv"))
     base = report.baseline(d).set_index("method setting")
-    assert base.loc["cho2007_mean", "capacity"] == "64 bits"
+    assert base.loc["cho2007_mean", "capacity"] == "32 bits"
     assert base.loc["average_normal", "capacity"] == f"zero-bit ({int(base.loc['average_normal', 'n_watermarked'])} vertices)"
     table, which = report.robustness(d)
     assert which == {"cow / average_normal": "rho", "cow / cho2007_mean": "ber"}

@@ -24,7 +24,9 @@ from bench import store as store_mod
 from bench.cli import main
 from bench.config import load_config
 from bench.results import rows_to_csv
-from bench.runner import COLUMNS, TIMING_COLUMNS, execute, make_plan
+from bench.results import COLUMNS, TIMING_COLUMNS
+from bench.runner import make_plan
+from bench.sweep import execute
 
 MESHMARK = Path(sys.executable).with_name("meshmark")
 

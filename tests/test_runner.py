@@ -5,7 +5,9 @@ import pytest
 
 from bench.config import derive_wrong_keys, load_config
 from bench.results import rows_to_csv
-from bench.runner import COLUMNS, TIMING_COLUMNS, execute, make_plan
+from bench.results import COLUMNS, TIMING_COLUMNS
+from bench.runner import make_plan
+from bench.sweep import execute
 from watermark.errors import ConfigError
 
 TINY = """

@@ -24,7 +24,9 @@ from bench.cli import main
 from bench.config import load_config
 from bench.metrics.distance import surface_distance
 from bench.results import rows_to_csv
-from bench.runner import COLUMNS, TIMING_COLUMNS, execute, make_plan
+from bench.results import COLUMNS, TIMING_COLUMNS
+from bench.runner import make_plan
+from bench.sweep import execute
 from watermark.mesh import Mesh, load_mesh
 from watermark.params import Param
 

@@ -262,3 +262,47 @@ def resample(tested: Mesh, matrix: np.ndarray, query: np.ndarray, how: str,
         )
         return closest
     raise ValueError(f"unknown resampling {how!r}")
+
+
+def _coordinate_hash(v: np.ndarray) -> np.ndarray:
+    """One uint64 per row of the (n, 3) float64 array: its bit patterns mixed by odd multipliers."""
+    bits = np.ascontiguousarray(v).view(np.uint64)
+    with np.errstate(over="ignore"):
+        return ((bits[:, 0] * np.uint64(0x9E3779B97F4A7C15)) ^ (bits[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F))
+                ^ (bits[:, 2] * np.uint64(0x165667B19E3779F9)))
+
+
+def vertex_permutation(tested_vertices: np.ndarray, reference_vertices: np.ndarray) -> np.ndarray | None:
+    """Exact correspondence of two vertex sets equal up to order, or None when they differ.
+
+    Returns ``idx`` with ``tested_vertices[idx] == reference_vertices`` bit for bit (so the tested
+    vertex ``idx[i]`` stands for reference vertex i), when the two (n, 3) arrays hold the same
+    multiset of coordinate triples; None otherwise (other counts, any coordinate that differs, a
+    triple repeated a different number of times). Both are sorted by a 64-bit hash of the
+    coordinates' bits (one ``argsort``; when two different triples share a hash, a lexicographic
+    sort, ``np.lexsort``, decides). Equal coordinates are paired in order of their ids, which for
+    exactly repeated vertices is as good as any pairing (they are the same point). -0.0 and 0.0
+    are equal. This is what a renumbering (the ``reorder`` file attack) keeps: the
+    resynchronisation is exact and costs two sorts instead of an alignment and a closest-point
+    search (issue 16).
+    """
+    t = np.asarray(tested_vertices, dtype=np.float64)
+    r = np.asarray(reference_vertices, dtype=np.float64)
+    if t.shape != r.shape or t.ndim != 2 or t.shape[1] != 3:
+        return None
+    if len(t) == 0:
+        return np.zeros(0, dtype=np.int64)
+    t = t + 0.0  # -0.0 -> 0.0, so that the hash, the sort and the comparison agree
+    r = r + 0.0
+    ht, hr = _coordinate_hash(t), _coordinate_hash(r)
+    ot, orr = np.argsort(ht), np.argsort(hr)
+    if not np.array_equal(ht[ot], hr[orr]):
+        return None  # different hash multisets: different coordinate multisets
+    if not np.array_equal(t[ot], r[orr]):  # a hash collision between different triples: sort exactly
+        ot = np.lexsort((t[:, 2], t[:, 1], t[:, 0]))
+        orr = np.lexsort((r[:, 2], r[:, 1], r[:, 0]))
+        if not np.array_equal(t[ot], r[orr]):
+            return None
+    idx = np.empty(len(r), dtype=np.int64)
+    idx[orr] = ot
+    return idx

@@ -45,6 +45,19 @@ Levers beyond the paper (each a parameter; the defaults are the faithful method 
   point-to-point matches (midpoint subdivision moves no surface point, yet after plain ``icp``
   the bunny read BER 0.125; after ``icp_refine`` 0). The method notes' "ICP refinement against
   the original" does not say which ICP; ``align: icp`` is the point-to-point one alone.
+
+Deviations on by default (issue 16; ``docs/method.md``, "Frame conditioning"):
+
+- ``conditioning: guard``: the Sec. 2.1 frame of the region is measured at the ``storage``
+  precision (``watermark.frame.frame_condition``); an ill-conditioned region (a symmetric patch:
+  the sign of u, the halves of the unit length or u itself decided by rounding) is replaced by the
+  patch around the next feature seed, or the embedding is refused (``EmbeddingError``); vertices
+  whose amplitude alpha sin(beta_i) is below the precision are not selected; a planar mesh is
+  refused. On a mesh where the first region is accepted and no amplitude is that small (every
+  model we run) the embedding is bit for bit the paper's; ``conditioning: paper`` always is.
+- ``resample: auto`` (and ``auto_ray``) on a renumbered copy: the exact permutation
+  (``watermark.align.vertex_permutation``) of the tested vertices onto the watermarked positions,
+  rebuilt from the original and the record, before any alignment (``_permuted``).
 """
 from __future__ import annotations
 
@@ -55,32 +68,73 @@ from scipy.sparse.csgraph import breadth_first_order
 from . import align
 from .base import (ExtractionResult, Method, check_payload, correlation, correlation_p_value, key_rng,
                    payload_from_key, register_method)
-from .errors import MeshmarkError, ParameterError
-from .frame import Frame, compute_frame, frame_of, region_faces
+from .errors import EmbeddingError, MeshmarkError, ParameterError
+from .frame import Frame, compute_frame, frame_condition, frame_of, region_faces
 from .mesh import Mesh
 from .params import Param
-from .topology import local_area, normal_deviation, ring_matrix, ring_mean
+from .topology import cached, local_area, normal_deviation, ring_matrix, ring_mean
 
 RECORD_VERSION = 1
 REFINE_STEPS = 3  # point-to-plane steps of align=icp_refine (two reach machine precision on a renumbered copy)
 
+# conditioning: guard (issue 16; ``docs/method.md``, "Frame conditioning")
+#: half the spacing of the stored coordinates, relative to the largest |coordinate|
+STORAGE_ROUNDING = {"float32": 2.0 ** -24, "float64": 2.0 ** -53}
+REGION_TRIES = 64  # distinct candidate regions tried before refusing
+SIGN_GUARD = 4.0  # third-moment sign margin (a first-order worst case) a region needs
+THETA_MAX = 1e-2  # rad: bound on the axes' rotation at the storage precision
+SENSITIVITY_MAX = 1e-4  # measured relative change of the frame at the storage precision
+AMPLITUDE_GUARD = 4.0  # a vertex's relative move alpha*sin(beta) must exceed this x its radial read error
+PLANAR_SIN_BETA = 1e-12  # sin(beta) at or below this everywhere: a planar mesh
 
-def select_region(mesh: Mesh, share: float, score: np.ndarray) -> np.ndarray:
+
+def select_region(mesh: Mesh, share: float, score: np.ndarray, accept=None,
+                  tries: int = 1) -> tuple[np.ndarray, str | None]:
     """Sec. 2.1 feature region: BFS patch around argmax(score) holding ``share`` of the vertices.
 
     The score is averaged over the 2-ring first (a coarse-scale feature, so that one noisy spike
-    does not decide). Sorted vertex ids.
+    does not decide). Returns (sorted vertex ids, None).
+
+    ``accept(region) -> str | None`` (``conditioning: guard``, our addition): a region it refuses
+    (it returns why) is replaced by the patch around the next seed in descending coarse score, up
+    to ``tries`` distinct patches; when all are refused, returns (the first region, the reason
+    for it). The first seed is always argmax, so a region accepted at once is the paper's.
     """
     coarse = ring_mean(mesh, 2, score)
-    seed = int(np.argmax(coarse))
     k = max(int(round(share * mesh.n_vertices)), 8)
-    order = breadth_first_order(mesh.vertex_adjacency, seed, directed=False, return_predecessors=False)
-    if len(order) < k:
-        raise MeshmarkError(
-            f"region_share {share:g} needs {k} connected vertices but the component around the "
-            f"feature seed holds only {len(order)}"
-        )
-    return np.sort(order[:k])
+    seeds = np.argsort(-coarse, kind="stable")[: max(tries, 1) * 4]
+    first, first_why, seen = None, None, set()
+    for seed in seeds:
+        order = breadth_first_order(mesh.vertex_adjacency, int(seed), directed=False,
+                                    return_predecessors=False)
+        if len(order) < k:
+            if first is None and accept is None:
+                raise MeshmarkError(
+                    f"region_share {share:g} needs {k} connected vertices but the component around the "
+                    f"feature seed holds only {len(order)}"
+                )
+            continue
+        region = np.sort(order[:k])
+        sig = region.tobytes()
+        if sig in seen:
+            continue
+        seen.add(sig)
+        why = accept(region) if accept is not None else None
+        if first is None:
+            first, first_why = region, why
+        if why is None:
+            return region, None
+        if len(seen) >= tries:
+            break
+    if first is None:
+        raise MeshmarkError(f"region_share {share:g} needs {k} connected vertices but no component "
+                            f"around a feature seed holds that many")
+    return first, first_why
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
 
 
 def greedy_select(order: np.ndarray, blocked: np.ndarray, rings, count: int) -> np.ndarray:
@@ -178,30 +232,80 @@ class AverageNormal(Method):
               "procrustes = least-squares similarity of the tested region onto the original's; "
               "procrustes_all = the same over every vertex the embedding did not move", "",
               choices=("region", "procrustes", "procrustes_all")),
+        Param("conditioning", "str", "guard",
+              "guard = refuse a frame (Sec. 2.1) or an amplitude that rounding to `storage` could upset: "
+              "the region moves to the next feature seed until its frame is stable, vertices whose move "
+              "is below the precision are not selected, planar meshes are refused; paper = as written", "",
+              choices=("guard", "paper")),
+        Param("storage", "str", "float32",
+              "coordinate precision the guard protects against (float32: STL, a PLY with float properties)", "",
+              choices=("float32", "float64")),
     )
 
     # -- Sec. 2.1-2.3: everything that depends on the original mesh only -----------------------
     def analyse(self, mesh: Mesh, p: dict) -> dict:
         sin_beta = normal_deviation(mesh)
         area = local_area(mesh)
+        guard = p["conditioning"] == "guard"
+        delta = STORAGE_ROUNDING[p["storage"]] * float(np.abs(mesh.vertices).max())
+        if guard and not (sin_beta > PLANAR_SIN_BETA).any():
+            raise EmbeddingError(
+                f"method {self.name}: the mesh is planar (sin(beta) = 0 at every vertex, Sec. 2.3): "
+                f"no vertex can carry an amplitude; use a curved mesh")
+        conditions = {}
+
+        def accept(region):
+            try:
+                c = frame_condition(mesh.vertices, mesh.faces, region, delta)
+            except MeshmarkError as exc:
+                return str(exc)
+            conditions[region.tobytes()] = c
+            if c.sign_margin < SIGN_GUARD or c.theta > THETA_MAX or c.sensitivity > SENSITIVITY_MAX:
+                return f"its frame is ill-conditioned at {p['storage']} precision: {c.describe()}"
+            return None
+
         if p["region_ids"] is not None:
             region = np.unique(np.asarray(p["region_ids"], dtype=np.int64))
             if region.size < 3 or region.min() < 0 or region.max() >= mesh.n_vertices:
                 raise ParameterError(f"method {self.name}: region_ids must be >= 3 ids in [0, {mesh.n_vertices})")
+            why = accept(region) if guard else None
+            what = "the region_ids region is refused"
         else:
             score = sin_beta if p["region_score"] == "sin_beta" else -area
-            region = select_region(mesh, p["region_share"], score)
+            region, why = select_region(mesh, p["region_share"], score, accept if guard else None,
+                                        REGION_TRIES if guard else 1)
+            what = f"none of up to {REGION_TRIES} candidate regions is accepted; the first"
+        if why is not None:
+            raise EmbeddingError(
+                f"method {self.name}: {what}: {why}; "
+                f"try another region_share or region_ids, storage=float64, or conditioning=paper")
         count = self._count(mesh, p["capacity"])
         blocked = np.zeros(mesh.n_vertices, dtype=bool)
+        n_weak = 0
+        if guard:  # amplitude floor: the relative move must dominate the radial read error
+            c = conditions[region.tobytes()]
+            frame = frame_of(mesh.vertices, mesh.faces, region)
+            dist = np.linalg.norm(mesh.vertices - frame.origin, axis=1)
+            safe = np.where(dist > 0, dist, np.inf)
+            # relative radial read error of a vertex at distance |p - c|: the unit's change, the
+            # origin's (over the distance in frame units) and the vertex's own rounding
+            read_error = c.unit_sensitivity + (c.origin_sensitivity * frame.unit + 2.0 * delta) / safe
+            weak = ~(p["alpha"] * sin_beta > AMPLITUDE_GUARD * read_error) | (dist == 0)
+            weak[region] = False
+            n_weak = int(weak.sum())
+            blocked |= weak
         blocked[region] = True
         order = np.argsort(area, kind="stable")
         rings = ring_matrix(mesh, p["exclusion_rings"])
         selected = greedy_select(order, blocked, rings, count)
         if len(selected) < count:
+            weak_note = (f" ({n_weak} {'vertex is' if n_weak == 1 else 'vertices are'} left out because alpha*sin(beta) is below "
+                         f"{AMPLITUDE_GUARD:g}x their read error at {p['storage']} precision: raise alpha, "
+                         f"or storage=float64)") if n_weak else ""
             raise ParameterError(
                 f"method {self.name}: capacity {p['capacity']:g} asks for {count} vertices but with "
                 f"exclusion_rings={p['exclusion_rings']} at most {len(selected)} "
-                f"({len(selected) / mesh.n_vertices:.4f} of the vertices) can be taken; lower the "
+                f"({len(selected) / mesh.n_vertices:.4f} of the vertices) can be taken{weak_note}; lower the "
                 f"capacity or exclusion_rings"
             )
         out = {"region": region, "selected": selected, "sin_beta": sin_beta[selected]}
@@ -274,17 +378,7 @@ class AverageNormal(Method):
         _, _, w = self.signs(key, m, p["n_bits"], bits)
         if sym is not None:
             w = w[sym]
-        v = mesh.vertices.copy()
-        if p["shape"] == "vertex":
-            coords = frame.to_frame(mesh.vertices[sel])
-            moved = coords * (1.0 + w * p["alpha"] * a["sin_beta"])[:, None]
-            v[sel] = frame.to_world(moved)
-        else:  # bump: vertex j scaled radially by 1 + sum_i omega_ij w_i a_i
-            bump = a["bump"]
-            support = np.unique(bump.indices)
-            factor = bump.T @ (w * p["alpha"] * a["sin_beta"])
-            coords = frame.to_frame(mesh.vertices[support])
-            v[support] = frame.to_world(coords * (1.0 + factor[support])[:, None])
+        v = self._displace(mesh, frame, sel, a["sin_beta"], a.get("bump"), w, p)
         record = {
             "method": self.name,
             "version": RECORD_VERSION,
@@ -296,6 +390,48 @@ class AverageNormal(Method):
             "selected": sel.tolist(),
         }
         return Mesh(v, mesh.faces, mesh.name), record
+
+    @staticmethod
+    def _displace(mesh: Mesh, frame: Frame, sel: np.ndarray, sin_beta: np.ndarray, bump, w: np.ndarray,
+                  p: dict) -> np.ndarray:
+        """Eq. 6: the watermarked vertex array (``w``: the +-1 sign of every selected vertex)."""
+        v = mesh.vertices.copy()
+        if p["shape"] == "vertex":
+            coords = frame.to_frame(mesh.vertices[sel])
+            moved = coords * (1.0 + w * p["alpha"] * sin_beta)[:, None]
+            v[sel] = frame.to_world(moved)
+        else:  # bump: vertex j scaled radially by 1 + sum_i omega_ij w_i a_i
+            support = np.unique(bump.indices)
+            factor = bump.T @ (w * p["alpha"] * sin_beta)
+            coords = frame.to_frame(mesh.vertices[support])
+            v[support] = frame.to_world(coords * (1.0 + factor[support])[:, None])
+        return v
+
+    def _permuted(self, tested: Mesh, original: Mesh, record: dict, p: dict, frame: Frame, sel: np.ndarray,
+                  bump) -> np.ndarray | None:
+        """``resample: auto``/``auto_ray`` on a renumbered copy (issue 16): the tested vertices in
+        the original's order when the tested vertex set is, up to order, exactly the watermarked
+        one (rebuilt from the original and the record by Eq. 6, bit for bit the embedding's; also
+        rounded to float32 when every tested coordinate is a float32, as an STL or a PLY with float
+        properties holds them) or the original's (a renumbered unwatermarked mesh). None otherwise."""
+        key = int(record["key"])
+        m, sym = self.symbols(key, len(sel), p["spread"])
+        bits = np.asarray(record["payload"]) if record["payload"] is not None else None
+        _, _, w = self.signs(key, m, p["n_bits"], bits)
+        if sym is not None:
+            w = w[sym]
+        sin_beta = cached(original, "average_normal.sin_beta", lambda: normal_deviation(original), _read_only)
+        marked = self._displace(original, frame, sel, sin_beta[sel], bump, w, p)
+        candidates = [marked]
+        t = tested.vertices
+        if np.array_equal(t, t.astype(np.float32).astype(np.float64)):
+            candidates.append(marked.astype(np.float32).astype(np.float64))
+        candidates.append(original.vertices)
+        for ref in candidates:
+            idx = align.vertex_permutation(t, ref)
+            if idx is not None:
+                return t[idx]
+        return None
 
     # -- Sec. 2.5 ---------------------------------------------------------------------------------
     def extract(self, tested: Mesh, record: dict, original: Mesh | None = None) -> ExtractionResult:
@@ -322,8 +458,15 @@ class AverageNormal(Method):
             how = "index" if same else ("nearest" if tested.n_vertices == original.n_vertices else "closest")
         elif how == "auto_ray":
             how = "index" if same else "ray"
+        tested_pos = None
+        if p["resample"] in ("auto", "auto_ray") and not same and tested.n_vertices == original.n_vertices:
+            tested_pos = self._permuted(tested, original, record, p, f_orig, sel, bump)
+            if tested_pos is not None:
+                how = "permutation"
         extra = {"resample": how}
-        if how == "index":
+        if how == "permutation":  # tested_pos holds the exact correspondence already
+            pass
+        elif how == "index":
             if tested.n_vertices != original.n_vertices:
                 raise MeshmarkError(
                     f"resample=index needs the original's {original.n_vertices} vertices, tested has {tested.n_vertices}"

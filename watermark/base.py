@@ -1,9 +1,27 @@
-"""The interface every watermarking method implements, and the method registry.
+"""The interface every watermarking method implements, the record contract, and the method registry.
 
 A method embeds with ``embed(mesh, key, payload=None, **params) -> (watermarked, record)`` and
-extracts with ``extract(tested, record, original=None) -> ExtractionResult``. The record is a
-JSON-serialisable dict: together with the original mesh (for a non-blind method) it is all that
-extraction needs. A blind method ignores ``original``.
+extracts with ``extract(tested, record, original=None) -> ExtractionResult``. A blind method
+ignores ``original``.
+
+The record contract
+-------------------
+The record is the one thing the harness keeps between embedding and extraction, and a method is
+a black box to the harness apart from it. It is a JSON-serialisable dict (``check_record``):
+
+- ``method`` (str, required): the method's registered name; ``meshmark extract`` dispatches on it.
+- ``key`` (int, required): the stego-key of the embedding. The harness *replaces* it with a wrong
+  key for the ``h0_wrong_key`` null runs (``bench.runner``), so extraction must derive everything
+  keyed from ``record["key"]`` and nothing from a copy elsewhere in the record.
+- ``payload`` (list of 0/1, or None for a zero-bit watermark; required): the embedded bits;
+  extraction compares with it (it stays the true payload in wrong-key runs).
+- ``params`` (dict, required): the validated parameters the embedding used.
+- anything else the method needs (a non-blind method: e.g. the original's SHA-256 to refuse a
+  wrong original). The harness never reads these keys.
+
+The harness writes the record as JSON (owner-only: it holds the key) with ``meshmark embed`` and
+``save_meshes``, and reads nothing else from it. Together with the original mesh (for a non-blind
+method) it is all that extraction needs.
 """
 from __future__ import annotations
 
@@ -13,9 +31,10 @@ from typing import Any, Callable, ClassVar, Sequence
 
 import numpy as np
 
-from .errors import ParameterError
+from .errors import MeshmarkError, ParameterError
 from .mesh import Mesh
 from .params import Param, closest_name, validate_params
+from .plugins import METHOD_GROUP, Origin, check_unique, current_origin, load_group
 
 
 @dataclass
@@ -64,24 +83,83 @@ class Method:
 
 
 METHODS: dict[str, Method] = {}
+ORIGINS: dict[str, Origin] = {}  # method name -> where it was registered from (watermark.plugins)
+RECORD_KEYS = ("method", "key", "payload", "params")
 
 
-def register_method(cls: type[Method]) -> type[Method]:
-    """Class decorator: instantiate and register a method under ``cls.name``."""
-    if not cls.name or cls.name in METHODS:
-        raise ValueError(f"method name {cls.name!r} is empty or taken")
-    METHODS[cls.name] = cls()
+def register_method(cls: type[Method], origin: Origin | None = None) -> type[Method]:
+    """Instantiate and register a method under ``cls.name`` (a class decorator, and what the
+    entry-point loader calls). Registering the same class again is a no-op; another class under
+    a taken name is a :class:`~watermark.plugins.DuplicateNameError` naming both origins."""
+    if not isinstance(cls, type) or not issubclass(cls, Method):
+        raise TypeError(f"{cls!r} is not a watermark.base.Method subclass")
+    if not cls.name:
+        raise ValueError(f"method class {cls.__qualname__} has an empty name")
+    origin = origin or current_origin(cls.__module__)
+    old = METHODS.get(cls.name)
+    if check_unique("method", cls.name, cls, origin, type(old) if old is not None else None, ORIGINS.get(cls.name)):
+        METHODS[cls.name] = cls()
+        ORIGINS[cls.name] = origin
     return cls
 
 
-def get_method(name: str) -> Method:
-    from . import methods as _load_all  # noqa: F401  (registers the built-in methods)
+def _register_entry(obj, origin: Origin) -> None:
+    if not (isinstance(obj, type) and issubclass(obj, Method)):
+        raise TypeError(f"{origin.entry} is not a watermark.base.Method subclass")
+    register_method(obj, origin)
 
+
+def load_methods() -> dict[str, Method]:
+    """Every method: the built-ins and the plugins of the ``meshmark.methods`` entry points."""
+    load_group(METHOD_GROUP, _register_entry)
+    return METHODS
+
+
+def get_method(name: str) -> Method:
+    load_methods()
     if name not in METHODS:
         raise ParameterError(
             f"unknown method {name!r}{closest_name(name, list(METHODS))}; known: {', '.join(sorted(METHODS))}"
         )
     return METHODS[name]
+
+
+def list_methods() -> list[tuple[Method, Origin]]:
+    """(method, origin) for every registered method, by name."""
+    load_methods()
+    return [(METHODS[k], ORIGINS[k]) for k in sorted(METHODS)]
+
+
+def check_record(record, method_name: str) -> dict:
+    """The record contract (module docstring): a JSON-serialisable dict with the required keys."""
+    import json
+
+    where = f"method {method_name}: its record"
+    if not isinstance(record, dict):
+        raise MeshmarkError(f"{where} is a {type(record).__name__}, not a dict")
+    missing = [k for k in RECORD_KEYS if k not in record]
+    if missing:
+        raise MeshmarkError(f"{where} lacks {', '.join(map(repr, missing))} (see watermark.base: the record contract)")
+    if record["method"] != method_name:
+        raise MeshmarkError(f"{where} names method {record['method']!r}")
+    if isinstance(record["key"], bool) or not isinstance(record["key"], (int, np.integer)):
+        raise MeshmarkError(f"{where}: 'key' must be an integer, got {record['key']!r}")
+    try:
+        json.dumps(record, default=json_default)
+    except (TypeError, ValueError) as exc:
+        raise MeshmarkError(f"{where} is not JSON-serialisable: {exc}") from None
+    return record
+
+
+def json_default(o):
+    """``json.dumps(default=...)`` for numpy scalars and arrays (records, CSV parameters)."""
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"{type(o).__name__} is not JSON-serialisable")
 
 
 def key_rng(key: int, *purpose: int) -> np.random.Generator:
@@ -120,3 +198,32 @@ def correlation_p_value(rho: float, m: int) -> float:
     if m <= 0:
         return 1.0
     return 0.5 * math.erfc(rho * math.sqrt(m / 2.0))
+
+
+def bits_p_value(matches: int, n_bits: int) -> float:
+    """P(X >= matches), X ~ Binomial(n_bits, 1/2): the chance of as many matching bits unmarked."""
+    from scipy.stats import binom  # imported on first use: scipy.stats costs 0.5 s to import
+
+    return float(binom.sf(matches - 1, n_bits, 0.5))
+
+
+def score_bits(embedded, detected_bits, threshold: float, **extra) -> ExtractionResult:
+    """The result of a multi-bit detection: BER against the embedded payload, rho the correlation
+    of the two as ±1 sequences (= 1 - 2 BER), the binomial p-value of the matches, ``detected`` when
+    rho > threshold. How the harness scores bits from any source (Cho 2007, a command-line tool,
+    the offline protocol)."""
+    embedded = np.asarray(embedded, dtype=np.int8)
+    bits = np.asarray(detected_bits, dtype=np.int8)
+    matches = int((bits == embedded).sum())
+    rho = correlation(2.0 * embedded - 1, 2.0 * bits - 1)
+    n = len(embedded)
+    return ExtractionResult(rho=rho, ber=1.0 - matches / n, detected=bool(rho > threshold), n_watermarked=n,
+                            p_value=bits_p_value(matches, n), bits=[int(b) for b in bits], extra=dict(extra))
+
+
+def score_rho(rho: float, threshold: float, n_watermarked: int | None = None, **extra) -> ExtractionResult:
+    """The result of a zero-bit detection reported as a correlation: the p-value of
+    :func:`correlation_p_value` when the number of symbols is known, else None."""
+    m = int(n_watermarked) if n_watermarked else 0
+    return ExtractionResult(rho=float(rho), ber=None, detected=bool(rho > threshold), n_watermarked=m,
+                            p_value=correlation_p_value(rho, m) if m else None, extra=dict(extra))

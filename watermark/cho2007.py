@@ -62,10 +62,10 @@ from .base import (
     ExtractionResult,
     Method,
     check_payload,
-    correlation,
     key_rng,
     payload_from_key,
     register_method,
+    score_bits,
 )
 from .errors import MeshError, ParameterError
 from .mesh import Mesh
@@ -261,17 +261,7 @@ class ChoNormHistogram(Method):
         bin_bits = np.where(empty, 0, moments > self.reference).astype(np.int8)
         bits = bin_bits[perm]
 
-        matches = int((bits == embedded).sum())
-        rho = correlation(2.0 * embedded - 1, 2.0 * bits - 1)
-        return ExtractionResult(
-            rho=rho,
-            ber=1.0 - matches / n_bits,
-            detected=bool(rho > p["threshold"]),
-            n_watermarked=n_bits,
-            p_value=_binomial_tail(matches, n_bits),
-            bits=[int(b) for b in bits],
-            extra={"empty_bins": int(empty.sum()), "degenerate": bool(bins.degenerate)},
-        )
+        return score_bits(embedded, bits, p["threshold"], empty_bins=int(empty.sum()), degenerate=bool(bins.degenerate))
 
 
 @register_method
@@ -309,10 +299,3 @@ class ChoVariance(ChoNormHistogram):
     @staticmethod
     def moment_terms(u, k):
         return np.abs(2.0 * u - 1.0) ** (2.0 * k)
-
-
-def _binomial_tail(matches: int, n_bits: int) -> float:
-    """P(X >= matches), X ~ Binomial(n_bits, 1/2): the chance of as many matching bits unmarked."""
-    from scipy.stats import binom  # imported on first use: scipy.stats costs 0.5 s to import
-
-    return float(binom.sf(matches - 1, n_bits, 0.5))

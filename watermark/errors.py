@@ -19,3 +19,9 @@ class ParameterError(MeshmarkError):
 
 class ConfigError(MeshmarkError):
     """A sweep configuration that does not validate."""
+
+
+class EmbeddingError(MeshmarkError):
+    """An embedding that would not read back: refused by the method (an ill-conditioned frame,
+    amplitudes below the storage precision, a planar or too small mesh) or by the self-check
+    (``watermark.selfcheck.check_embedding``: extraction from the mesh as stored is not rho = 1)."""

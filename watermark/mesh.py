@@ -253,20 +253,42 @@ class LoadReport:
                 "repairs": list(self.repairs), "notes": list(self.notes)}
 
 
-def load_mesh(spec: str | os.PathLike, base_dir: str | os.PathLike | None = None) -> Mesh:
+def load_mesh(spec: str | os.PathLike, base_dir: str | os.PathLike | None = None,
+              repair: bool = True) -> Mesh:
     """Load a PLY/OBJ/OFF/STL file or a built-in model as a :class:`Mesh`.
 
     The same as :func:`load_mesh_with_report` without the report: polygons are triangulated,
     unreferenced vertices dropped, duplicate vertices merged (an STL or a UV-seamed OBJ comes back
     as one connected surface), faces with a repeated corner and duplicate faces dropped. Any
     failure raises :class:`MeshError` with the file name and the problem.
+
+    ``repair=False`` is the loading for **metrics** (``meshmark distortion``): the mesh as given,
+    the way Metro and MEPP2 read the file. Polygons are still fan-triangulated, but the vertices
+    and faces are otherwise exactly those of the file, in its order: unreferenced and coincident
+    vertices, zero-area faces, faces with a repeated corner and duplicate faces are all kept. The
+    only exceptions: STL, which stores every triangle with its own three corners, has its exactly
+    coincident corners merged (the only reading in which the triangles share edges), and vertices
+    with NaN/inf coordinates that no face uses are dropped. Files that cannot be read, NaN/inf or
+    overflowing coordinates on a used vertex, files without faces and files whose every face has
+    a repeated corner are refused as with ``repair=True``. The default (repairing) loading is the
+    one for *embedding*.
     """
-    return _load(spec, base_dir, notes=False)
+    return _load(spec, base_dir, notes=False, repair=repair)
+
+
+def load_mesh_as_given(spec: str | os.PathLike, base_dir: str | os.PathLike | None = None) -> Mesh:
+    """``load_mesh(spec, base_dir, repair=False)``: the mesh a metric measures (see there)."""
+    return _load(spec, base_dir, notes=False, repair=False)
 
 
 def load_mesh_with_report(spec: str | os.PathLike,
-                          base_dir: str | os.PathLike | None = None) -> tuple[Mesh, LoadReport]:
+                          base_dir: str | os.PathLike | None = None,
+                          repair: bool = True) -> tuple[Mesh, LoadReport]:
     """Load like :func:`load_mesh`; also return a :class:`LoadReport` of the repairs and notes.
+
+    With ``repair=False`` (the loading for metrics, see :func:`load_mesh`) the only possible
+    repairs are the triangulation of polygons, for STL the merge of coincident corners, and the
+    removal of unused vertices with NaN/inf coordinates.
 
     The repairs, in the order they are made (``docs/reliability.md``):
 
@@ -282,10 +304,10 @@ def load_mesh_with_report(spec: str | os.PathLike,
     3 corners, an index out of range), NaN/inf coordinates on a vertex a face uses, coordinates
     beyond ``MAX_ABS_COORDINATE``, no faces (a point cloud), no faces left after the repairs.
     """
-    return _load(spec, base_dir, notes=True)
+    return _load(spec, base_dir, notes=True, repair=repair)
 
 
-def _load(spec, base_dir, notes: bool):
+def _load(spec, base_dir, notes: bool, repair: bool = True):
     spec = str(spec)
     path = resolve_model(spec, base_dir)
     name = spec if spec.startswith("pymeshlab:") else path.stem
@@ -309,7 +331,11 @@ def _load(spec, base_dir, notes: bool):
     raw = reader(data, path)
     if raw.triangulated:
         report.repairs.append(raw.triangulated)
-    vertices, faces = clean_arrays(raw.vertices, raw.faces, where=str(path), repairs=report.repairs)
+    if repair:
+        vertices, faces = clean_arrays(raw.vertices, raw.faces, where=str(path), repairs=report.repairs)
+    else:
+        vertices, faces = as_given_arrays(raw.vertices, raw.faces, where=str(path),
+                                          merge_coincident=suffix == ".stl", repairs=report.repairs)
     mesh = Mesh(vertices, faces, name)
     if notes:
         report.notes = describe_mesh(mesh)
@@ -670,18 +696,10 @@ def clean_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh", r
         raise MeshError(f"{where}: coordinates up to {big:.3g} exceed {MAX_ABS_COORDINATE:g} "
                         f"(squared distances would overflow)")
     # 3. merge vertices with identical coordinates (keep the first occurrence's order)
-    uniq, inverse = np.unique(vertices, axis=0, return_inverse=True)
-    inverse = inverse.ravel()
-    if len(uniq) < len(vertices):
-        first = np.full(len(uniq), len(vertices), dtype=np.int64)
-        np.minimum.at(first, inverse, np.arange(len(vertices)))
-        order = np.argsort(first, kind="stable")
-        rank = np.empty_like(order)
-        rank[order] = np.arange(len(order))
-        faces = rank[inverse[faces]]
-        log.append(f"merged {_plural(len(vertices) - len(uniq), 'vertex', 'vertices')} into an earlier "
+    vertices, faces, n_merged = merge_coincident_vertices(vertices, faces)
+    if n_merged:
+        log.append(f"merged {_plural(n_merged, 'vertex', 'vertices')} into an earlier "
                    f"vertex with the same coordinates")
-        vertices = uniq[order]
     # 4. faces with a repeated corner (not triangles; merging can create them)
     repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
     n_dropped = 0
@@ -709,6 +727,67 @@ def clean_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh", r
                    f"dropped faces")
         vertices, faces = _drop_unused(vertices, faces, used)
     return vertices, faces
+
+
+def as_given_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh",
+                    merge_coincident: bool = False, repairs: list | None = None):
+    """Validate triangle arrays without repairing them; return (vertices, faces).
+
+    The counterpart of :func:`clean_arrays` for metrics: nothing is merged or dropped but vertices
+    with NaN/inf coordinates that no face uses (with ``merge_coincident``, for STL, exactly
+    coincident vertices are merged, keeping the first occurrence's order); each change is logged
+    in ``repairs``. Raises :class:`MeshError` naming ``where`` for arrays of the wrong shape, no
+    faces, indices out of range, NaN/inf or overflowing coordinates on a used vertex, and faces
+    that all have a repeated corner (no surface).
+    """
+    log = repairs if repairs is not None else []
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    _check_shapes(vertices, faces, where)
+    if len(faces) == 0:
+        raise MeshError(f"{where}: the mesh has no faces (a point cloud is not a mesh)")
+    _check_index_range(faces, len(vertices), where)
+    if not np.isfinite(vertices).all():
+        used = np.zeros(len(vertices), dtype=bool)
+        used[faces.ravel()] = True
+        finite = np.isfinite(vertices).all(axis=1)
+        bad = np.flatnonzero(~finite & used)
+        if len(bad):
+            raise MeshError(f"{where}: NaN or infinite coordinates on {_plural(len(bad), 'vertex', 'vertices')} "
+                            f"used by faces (first: {vertices[bad[0]].tolist()})")
+        # unusable and unused: the only vertices the metric loading drops
+        vertices, faces = _drop_unused(vertices, faces, finite)
+        log.append(f"dropped {_plural(int((~finite).sum()), 'vertex', 'vertices')} with NaN/inf "
+                   f"coordinates that no face uses")
+    rep = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
+    if rep.all():  # the repairing loader refuses this too: keep its message
+        raise MeshError(f"{where}: no faces left after dropping {len(faces)} degenerate or duplicate faces "
+                        f"(every face has a repeated corner: no surface to measure)")
+    big = float(np.abs(vertices).max())
+    if big > MAX_ABS_COORDINATE:
+        raise MeshError(f"{where}: coordinates up to {big:.3g} exceed {MAX_ABS_COORDINATE:g} "
+                        f"(squared distances would overflow)")
+    if merge_coincident:
+        vertices, faces, n_merged = merge_coincident_vertices(vertices, faces)
+        if n_merged:
+            log.append(f"merged {_plural(n_merged, 'coincident STL corner')} "
+                       f"(an STL stores each triangle's corners separately)")
+    return vertices, faces
+
+
+def merge_coincident_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Vertices with exactly the same coordinates merged into the first of them (the others keep
+    their order); faces re-indexed. Returns (vertices, faces, how many vertices were merged)."""
+    uniq, inverse = np.unique(vertices, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    if len(uniq) == len(vertices):
+        return vertices, faces, 0
+    first = np.full(len(uniq), len(vertices), dtype=np.int64)
+    np.minimum.at(first, inverse, np.arange(len(vertices)))
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return uniq[order], rank[inverse[faces]], len(vertices) - len(uniq)
 
 
 def _drop_unused(vertices: np.ndarray, faces: np.ndarray, used: np.ndarray):
@@ -779,10 +858,15 @@ def describe_mesh(mesh: Mesh) -> list[str]:
 def save_mesh(mesh: Mesh, path: str | os.PathLike) -> Path:
     """Write ``mesh`` to ``path`` (format from the suffix), atomically (temp file + rename).
 
-    Coordinates keep full float64 precision in PLY (binary) and OFF/OBJ (17 significant digits).
-    """
-    import trimesh
+    Every format but STL keeps the float64 coordinates exactly (issue 16: trimesh's PLY exporter
+    writes ``float`` properties, i.e. float32, which moved a watermark below the file's precision):
 
+    - PLY: binary little-endian, ``property double x/y/z`` and ``list uchar int vertex_indices``
+      (written here, not by trimesh);
+    - OBJ / OFF: text with ``%.17g`` per coordinate, which round-trips every float64 exactly;
+    - STL: binary STL stores float32 by definition (and no shared vertices); it is written by
+      trimesh and a ``UserWarning`` says the coordinates were rounded to float32 when they were.
+    """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in SUPPORTED_SUFFIXES:
@@ -792,9 +876,11 @@ def save_mesh(mesh: Mesh, path: str | os.PathLike) -> Path:
     try:
         if suffix in (".off", ".obj"):
             _write_text_mesh(mesh, tmp, suffix)
+        elif suffix == ".ply":
+            tmp.write_bytes(_ply_bytes(mesh))
         else:
-            tm = mesh.to_trimesh()
-            data = tm.export(file_type=suffix.lstrip("."))
+            _warn_if_float32_rounds(mesh, path)
+            data = mesh.to_trimesh().export(file_type="stl")
             tmp.write_bytes(data if isinstance(data, bytes) else data.encode())
         os.replace(tmp, path)
     finally:
@@ -804,6 +890,7 @@ def save_mesh(mesh: Mesh, path: str | os.PathLike) -> Path:
 
 
 def _write_text_mesh(mesh: Mesh, path: Path, suffix: str) -> None:
+    """OFF or OBJ text; ``%.17g`` is the shortest fixed format that round-trips any float64."""
     v, f = mesh.vertices, mesh.faces
     with open(path, "w") as fh:
         if suffix == ".off":
@@ -813,3 +900,38 @@ def _write_text_mesh(mesh: Mesh, path: Path, suffix: str) -> None:
         else:
             np.savetxt(fh, v, fmt="v %.17g %.17g %.17g")
             np.savetxt(fh, f + 1, fmt="f %d %d %d")
+
+
+_PLY_FACE = np.dtype([("n", "u1"), ("idx", "<i4", (3,))])
+
+
+def _ply_bytes(mesh: Mesh) -> bytes:
+    """Binary little-endian PLY with float64 (``double``) vertex properties and int32 indices."""
+    v, f = mesh.vertices, mesh.faces
+    if len(v) > np.iinfo(np.int32).max:
+        raise MeshError(f"{mesh.name}: {len(v)} vertices do not fit PLY int32 indices")
+    header = ("ply\nformat binary_little_endian 1.0\ncomment written by meshmark (float64 coordinates)\n"
+              f"element vertex {len(v)}\nproperty double x\nproperty double y\nproperty double z\n"
+              f"element face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n")
+    faces = np.empty(len(f), dtype=_PLY_FACE)
+    faces["n"] = 3
+    faces["idx"] = f
+    return header.encode("ascii") + v.astype("<f8").tobytes() + faces.tobytes()
+
+
+def _warn_if_float32_rounds(mesh: Mesh, path: Path) -> None:
+    """STL only: refuse coordinates float32 cannot hold (they would be written as inf), warn when
+    rounding to float32 changes any coordinate."""
+    import warnings
+
+    v = mesh.vertices
+    big, top = float(np.abs(v).max()), float(np.finfo(np.float32).max)
+    if big > top:
+        raise MeshError(f"{path}: coordinates up to {big:.3g} exceed float32's range ({top:.3g}), which is "
+                        f"all STL stores; use PLY, OBJ or OFF")
+    v32 = v.astype(np.float32).astype(np.float64)
+    moved = v32 != v
+    if moved.any():
+        warnings.warn(f"{path}: STL stores float32: {int(moved.any(axis=1).sum())} of {len(v)} vertices were "
+                      f"rounded (largest change {float(np.abs(v32 - v).max()):.3g}); "
+                      f"use PLY, OBJ or OFF to keep float64", UserWarning, stacklevel=3)

@@ -32,6 +32,17 @@ What MEPP2 does, and therefore what this module does (see ``docs/msdm2.md``):
   divided by the sum of the X weights, as in MEPP2.
 * Per scale ``(L + C + 0.5 S) / 2.5``; per vertex the mean over the scales; global
   ``(mean local^3)^(1/3)``.
+
+Degenerate input, as MEPP2 treats it (issue 18, ``docs/msdm2.md`` "Degenerate meshes"):
+
+* The arrays are measured as given (load files with ``watermark.mesh.load_mesh_as_given``), then
+  turned into the mesh MEPP2's reader builds (``mepp2_surface``): where CGAL's ``Euler::add_face``
+  refuses a face (non-manifold edge or vertex, a directed edge used twice, a repeated corner) the
+  reader gives its faulty corners new copies; the copies are iterated over too and count in the
+  global value. ``local_x`` / ``local_y`` hold the values of the given vertices only.
+* A zero-area face has a NaN unit normal in MEPP2, a zero-length edge a 0/0 sine: a curvature
+  neighbourhood that integrates such an interior edge has a NaN tensor, Eigen's solver fails and
+  the vertex's curvature is 0. We give those vertices 0 (without computing NaN).
 """
 from __future__ import annotations
 
@@ -39,7 +50,7 @@ import math
 
 import numpy as np
 
-__all__ = ["msdm2", "msdm2_directed"]
+__all__ = ["msdm2", "msdm2_directed", "mepp2_surface"]
 
 _NB_LEVELS = 3
 _RC0, _RC_STEP = 0.002, 0.001
@@ -73,6 +84,219 @@ def _safe_asin(s: np.ndarray) -> np.ndarray:
     return np.arcsin(np.clip(s, -1.0, 1.0))
 
 
+def _problem_vertices(f: np.ndarray, n: int) -> np.ndarray:
+    """Vertices where MEPP2's reader may not take the faces as they are (boolean, shape (n,)).
+
+    Those are the corners of a face with a repeated corner, the ends of a directed edge that two
+    faces use (a non-manifold or inconsistently oriented edge) and the vertices whose faces form
+    more than one fan. Everywhere else CGAL's incremental ``Euler::add_face`` accepts the faces in
+    any order and builds exactly the given connectivity.
+    """
+    bad = np.zeros(n, dtype=bool)
+    rep = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+    bad[f[rep].ravel()] = True
+    hs, hd = f.ravel(), f[:, [1, 2, 0]].ravel()
+    key = hs * n + hd
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    dup = np.zeros(len(key), dtype=bool)
+    same = ks[1:] == ks[:-1]
+    dup[order[1:][same]] = True
+    dup[order[:-1][same]] = True
+    bad[hs[dup]] = True
+    bad[hd[dup]] = True
+    # fans: the corner at a of the face holding a -> b is joined to the corner at a of the face
+    # holding b -> a (halfedge 3t + k goes from corner (t, k) to corner (t, k + 1))
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    okh = ~dup & ~np.repeat(rep, 3)
+    rkey = hd * n + hs
+    j = np.searchsorted(ks, rkey)
+    j = np.minimum(j, len(ks) - 1)
+    has = okh & (ks[j] == rkey)
+    h = np.flatnonzero(has)
+    g = order[j[h]]  # the halfedge b -> a of halfedge h (a -> b)
+    tail_corner = h  # corner (t, k): the source a of h
+    tgt_corner = 3 * (g // 3) + (g % 3 + 1) % 3  # corner of a (the target of g) in g's face
+    m3 = 3 * len(f)
+    graph = csr_matrix((np.ones(len(h), dtype=np.int8), (tail_corner, tgt_corner)), shape=(m3, m3))
+    n_lab, label = connected_components(graph, directed=False)
+    fan = np.unique(hs * np.int64(n_lab) + label)  # one entry per (vertex, fan)
+    bad |= np.bincount(fan // n_lab, minlength=n) > 1
+    return bad
+
+
+def mepp2_surface(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The mesh MEPP2 measures when it reads the vertices ``v`` and triangles ``f`` of a file.
+
+    MEPP2's reader (``mesh_from_vector_representation``) adds the faces one by one, in file order,
+    with CGAL's ``Euler::add_face``. When a face is refused (a repeated corner, a corner that is
+    already an interior vertex, a directed edge that already has a face, or a patch that cannot
+    be relinked around a vertex), it gives new copies to the "faulty" corners (a non-isolated,
+    non-border vertex, or the start of an edge that already has a face; all three corners when
+    none is faulty) and adds the face again; a face refused a second time is left out. The copies
+    are new vertices at the same position, numbered after the file's vertices, and MSDM2 iterates
+    over them too.
+
+    Returns ``(vertices, faces, copied_from)``: the vertices (the given ones, then the copies),
+    the faces MEPP2 keeps (the given ones, renumbered where a corner was copied) and, for each
+    copy, the vertex it copies. A mesh without any problem vertex (``_problem_vertices``) comes
+    back as it is, without the face-by-face construction. Otherwise only the faces touching a
+    problem vertex are replayed, in file order, through a halfedge structure that follows
+    ``Euler::add_face`` step by step: elsewhere every face is accepted whatever the order.
+    """
+    v = np.asarray(v, dtype=np.float64)
+    f = np.asarray(f, dtype=np.int64)
+    n = len(v)
+    bad = _problem_vertices(f, n)
+    if not bad.any():
+        return v, f, np.zeros(0, dtype=np.int64)
+    replay = np.flatnonzero(bad[f].any(axis=1))
+    out = f.copy()
+    keep = np.ones(len(f), dtype=bool)
+    copies = _replay_add_face(n, f, replay, out, keep)
+    src = np.asarray(copies, dtype=np.int64)
+    return np.concatenate([v, v[src]]), out[keep], src
+
+
+def _replay_add_face(n0: int, f: np.ndarray, replay: np.ndarray, out: np.ndarray,
+                     keep: np.ndarray) -> list:
+    """Replay CGAL ``Euler::add_face`` and MEPP2's vertex copies for the faces ``replay``.
+
+    A sequential loop on purpose: each face's outcome depends on the faces added before it. It
+    runs only over the faces touching a problem vertex (a few hundred on the reference pairs).
+    Halfedges ``2e`` and ``2e + 1`` are the two sides of edge ``e``; ``vh[x]`` is a halfedge
+    with target ``x`` (a border one when there is one), as in CGAL's ``Surface_mesh``.
+    """
+    vh: dict[int, int] = {}
+    tgt: list[int] = []
+    nxt: list[int] = []
+    prv: list[int] = []
+    fac: list[int] = []
+    copies: list[int] = []
+
+    def around(x):  # CGAL halfedges_around_target: h, opposite(next(h)), ...
+        h = vh.get(x, -1)
+        if h < 0:
+            return
+        hh = h
+        while True:
+            yield h
+            h = nxt[h] ^ 1
+            if h == hh:
+                return
+
+    def is_border_v(x):
+        return any(fac[h] < 0 for h in around(x))
+
+    def find(a, b):  # Surface_mesh::halfedge(source a, target b): a search around b
+        for h in around(b):
+            if tgt[h ^ 1] == a:
+                return h
+        return -1
+
+    def add_edge(a, b):
+        h = len(tgt)
+        tgt.extend((b, a))
+        nxt.extend((-1, -1))
+        prv.extend((-1, -1))
+        fac.extend((-1, -1))
+        return h
+
+    def add_face(vs, fi):
+        k = len(vs)
+        if len(set(vs)) < k:
+            return False
+        hs = [-1] * k
+        new = [False] * k
+        for i in range(k):
+            x = vs[i]
+            if vh.get(x, -1) >= 0 and not is_border_v(x):
+                return False
+            h = find(x, vs[(i + 1) % k])
+            hs[i], new[i] = h, h < 0
+            if h >= 0 and fac[h] >= 0:
+                return False
+        cache = []
+        for i in range(k):
+            ii = (i + 1) % k
+            if not new[i] and not new[ii]:
+                ip, inx = hs[i], hs[ii]
+                if nxt[ip] != inx:  # relink a patch: look for a free gap around vs[ii]
+                    bp = inx ^ 1
+                    while True:
+                        bp = nxt[bp] ^ 1
+                        if fac[bp] < 0 and bp != ip:
+                            break
+                    bn = nxt[bp]
+                    if bn == inx:
+                        return False
+                    cache += [(bp, nxt[ip]), (prv[inx], bn), (ip, inx)]
+        for i in range(k):
+            if new[i]:
+                hs[i] = add_edge(vs[i], vs[(i + 1) % k])
+        for i in range(k):
+            ii = (i + 1) % k
+            x = vs[ii]
+            ip, inx = hs[i], hs[ii]
+            code = (1 if new[i] else 0) | (2 if new[ii] else 0)
+            if code:
+                op, on = inx ^ 1, ip ^ 1
+                if code == 1:
+                    cache.append((prv[inx], on))
+                    vh[x] = prv[inx]
+                elif code == 2:
+                    cache.append((op, nxt[ip]))
+                    vh[x] = op
+                else:
+                    hv = vh.get(x, -1)
+                    if hv >= 0 and fac[hv] >= 0:
+                        hv = next((h for h in around(x) if fac[h] < 0), -1)
+                    if hv < 0:
+                        vh[x] = op
+                        cache.append((op, on))
+                    else:
+                        cache += [(hv, on), (op, nxt[hv])]
+                cache.append((ip, inx))
+            fac[hs[i]] = fi
+        for a, b in cache:
+            nxt[a] = b
+            prv[b] = a
+        for x in vs:  # CGAL internal::adjust_incoming_halfedge
+            h = vh.get(x, -1)
+            if h >= 0:
+                if tgt[h] != x:
+                    vh[x] = h = h ^ 1
+                for g in around(x):
+                    if fac[g] < 0:
+                        vh[x] = g
+                        break
+        return True
+
+    for fi in replay.tolist():
+        vs = f[fi].tolist()
+        if add_face(vs, fi):
+            continue
+        k, copied = len(vs), False
+        for i in range(k):
+            x = vs[i]
+            h = find(x, vs[(i + 1) % k])
+            if (vh.get(x, -1) >= 0 and not is_border_v(x)) or (h >= 0 and fac[h] >= 0):
+                copies.append(x)
+                vs[i] = n0 + len(copies) - 1
+                copied = True
+        if not copied:
+            for i in range(k):
+                copies.append(vs[i])
+                vs[i] = n0 + len(copies) - 1
+        if add_face(vs, fi):
+            out[fi] = vs
+        else:
+            keep[fi] = False  # MEPP2: "failed to create one face"; its copies stay, isolated
+    return copies
+
+
 class _Prep:
     """Connectivity and per-edge quantities of one mesh (what MEPP2's halfedge structure gives)."""
 
@@ -85,6 +309,12 @@ class _Prep:
             raise ValueError("empty mesh")
         if f.min() < 0 or f.max() >= len(v):
             raise ValueError("face index out of range")
+        if not np.isfinite(v).all():
+            raise ValueError("NaN or infinite vertex coordinates")
+        # the mesh MEPP2 would build from these arrays: copies of the vertices its reader
+        # duplicates are appended (and iterated over); local values are returned for the given ones
+        self.n_given = len(v)
+        v, f, self.copied_from = mepp2_surface(v, f)
         self.v = v
         self.f = f
         n = len(v)
@@ -125,6 +355,12 @@ class _Prep:
         # n2 = face of a->b; sine = (n1 x n2) . vec / |vec| (the same from either end)
         cp = np.cross(fn[fa[ok]], fn[fb[ok]])
         beta[ok] = _safe_asin(np.einsum("ij,ij->i", cp, d[ok]) / elen[ok])
+        # MEPP2 integrates such an edge with NaN: a zero-area face has a NaN unit normal
+        # (CGAL::unit_normal divides 0 by 0), a zero-length edge gives sine = 0 / 0. One NaN edge
+        # makes the vertex's whole tensor NaN, Eigen's solver then fails and the curvature is 0.
+        flat = nrm[:, 0] == 0.0
+        self.edge_nan = interior & (flat[np.maximum(fa, 0)] | flat[np.maximum(fb, 0)] | (elen == 0))
+        self.edge_interior = interior
         self.edge_len = elen
         self.edge_beta = beta
         self.edge_dir = np.divide(d, elen[:, None], out=np.zeros_like(d), where=elen[:, None] > 0)
@@ -238,12 +474,13 @@ class _Prep:
         if todo:
             n = self.n
             acc = np.zeros((len(todo), 6, n))
+            nan = np.zeros((len(todo), n), dtype=bool)
             rmax = max(todo)
             chunks, size = self.chunks()
 
             def work(c0, c1, visited):
                 _, _, _, E = self.traverse_chunk(c0, c1, rmax, visited)
-                acc[:, :, c0:c1] = _curv_tensor_chunk(self, E, c0, c1 - c0, todo)
+                acc[:, :, c0:c1], nan[:, c0:c1] = _curv_tensor_chunk(self, E, c0, c1 - c0, todo)
 
             _run_chunks(work, chunks, size * n)
             for i, r in enumerate(todo):
@@ -256,6 +493,8 @@ class _Prep:
                 lam = np.abs(np.linalg.eigvalsh(T))
                 # eigenvalues sorted by decreasing |lambda|: the two largest
                 kk = lam.sum(axis=1) - lam.min(axis=1)
+                # a NaN tensor in MEPP2: EigenSolver reports failure, kmax = kmin = 0
+                kk[nan[i]] = 0.0
                 self._curv_cache[r] = kk
         # kmax_kmean: (kmax * coef + |kmin * coef|) / 2
         return {r: (self._curv_cache[r] * coef) / 2.0 for r in radii}
@@ -272,8 +511,9 @@ def _run_chunks(work, chunks, scratch_size):
         work(c0, c1, visited)
 
 
-def _curv_tensor_chunk(prep: _Prep, E: dict, c0: int, m: int, radii) -> np.ndarray:
-    """Unnormalised normal-cycle tensors (6 components) of centres c0..c0+m at each radius."""
+def _curv_tensor_chunk(prep: _Prep, E: dict, c0: int, m: int, radii):
+    """Unnormalised normal-cycle tensors (6 components) of centres c0..c0+m at each radius, and
+    which of those tensors MEPP2 gets as NaN (an integrated interior edge with a NaN term)."""
     eps = np.finfo(np.float64).eps
     L = prep.edge_len[E["e"]]
     beta = prep.edge_beta[E["e"]]
@@ -284,6 +524,9 @@ def _curv_tensor_chunk(prep: _Prep, E: dict, c0: int, m: int, radii) -> np.ndarr
     da2, db2, bh = E["da2"], E["db2"], E["bh"]
     A = L * L
     out = np.zeros((len(radii), 6, m))
+    nan = np.zeros((len(radii), m), dtype=bool)
+    enan = prep.edge_nan[E["e"]]
+    einterior = prep.edge_interior[E["e"]]
     for i, r in enumerate(radii):
         r2 = r * r
         sel = da2 <= r2
@@ -301,7 +544,10 @@ def _curv_tensor_chunk(prep: _Prep, E: dict, c0: int, m: int, radii) -> np.ndarr
         w = np.where(sel, beta * t * L, 0.0)
         for k in range(6):
             out[i, k] = np.bincount(cl, weights=w * uu[k], minlength=m)
-    return out
+        # NaN terms: a NaN edge, or an edge clipped to zero length (t = 0: sine = 0 / 0)
+        bad = sel & (enan | (einterior & (t == 0.0)))
+        nan[i] = np.bincount(cl, weights=bad, minlength=m) > 0
+    return out, nan
 
 
 def _match(px: np.ndarray, py: _Prep):
@@ -432,7 +678,9 @@ def msdm2_directed(vx, fx, vy, fy) -> tuple[float, np.ndarray]:
     bounding box gives ``maxdim``) and Y the "original". Returns the global value and the
     per-vertex local values of X, shape ``(n_x,)``.
     """
-    return _directed(_Prep(vx, fx), _Prep(vy, fy))
+    px = _Prep(vx, fx)
+    g, local = _directed(px, _Prep(vy, fy))
+    return g, local[:px.n_given]
 
 
 def msdm2(vx, fx, vy, fy, symmetric: bool = True) -> dict:
@@ -440,7 +688,9 @@ def msdm2(vx, fx, vy, fy, symmetric: bool = True) -> dict:
 
     ``x_to_y`` iterates over X (projected on Y), ``y_to_x`` the reverse; ``msdm2`` is their mean
     when ``symmetric`` (MEPP2's symmetric value), else ``x_to_y``. ``local_x`` / ``local_y`` are
-    the per-vertex local values of each direction (``local_y`` is None when not symmetric).
+    the per-vertex local values of each direction (``local_y`` is None when not symmetric), for
+    the given vertices; ``local_x_copies`` / ``local_y_copies`` those of the vertex copies MEPP2's
+    reader adds (``mepp2_surface``; usually empty): a global value is the cube mean of both.
     """
     px, py = _Prep(vx, fx), _Prep(vy, fy)
     if symmetric:
@@ -449,7 +699,10 @@ def msdm2(vx, fx, vy, fy, symmetric: bool = True) -> dict:
         px.curvatures(radii)
         py.curvatures(radii)
     gx, lx = _directed(px, py)
+    out = {"msdm2": gx, "x_to_y": gx, "y_to_x": None, "local_x": lx[:px.n_given], "local_y": None,
+           "local_x_copies": lx[px.n_given:], "local_y_copies": None}
     if not symmetric:
-        return {"msdm2": gx, "x_to_y": gx, "y_to_x": None, "local_x": lx, "local_y": None}
+        return out
     gy, ly = _directed(py, px)
-    return {"msdm2": 0.5 * (gx + gy), "x_to_y": gx, "y_to_x": gy, "local_x": lx, "local_y": ly}
+    out.update(msdm2=0.5 * (gx + gy), y_to_x=gy, local_y=ly[:py.n_given], local_y_copies=ly[py.n_given:])
+    return out

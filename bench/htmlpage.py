@@ -1,0 +1,163 @@
+"""The self-contained HTML page of ``meshmark leaderboard`` (and ``meshmark report --html``).
+
+No network: every image is a base64 PNG data URI, the style and the script are inline (a few
+lines of vanilla JavaScript: clicking a header of a ``table.sortable`` sorts its rows, numbers by
+value with empty cells last, text by code point; a second click reverses). Opened as
+``leaderboard.html?selftest=COLUMN`` the page clicks the header ``COLUMN`` of its first sortable
+table twice and writes the column's cells before and after each click, as JSON, into
+``<pre id="selftest">`` (read back by the headless-Chromium test from ``--dump-dom``).
+"""
+from __future__ import annotations
+
+import base64
+import html
+import math
+
+import numpy as np
+import pandas as pd
+
+STYLE = """
+body{font:14px/1.45 system-ui,-apple-system,"Segoe UI",sans-serif;margin:24px auto;max-width:1280px;padding:0 16px;color:#222}
+h1{font-size:24px;margin-bottom:4px}h2{margin-top:36px;border-bottom:2px solid #ddd;padding-bottom:4px}
+h3{margin-top:22px}table{border-collapse:collapse;margin:8px 0 16px;font-size:13px}
+th,td{border-bottom:1px solid #e3e3e3;padding:3px 8px;text-align:right;white-space:nowrap}
+th{background:#f4f4f4;position:sticky;top:0}td.t,th.t{text-align:left}
+table.sortable th{cursor:pointer;user-select:none}table.sortable th:hover{background:#e8eefc}
+th[data-dir=asc]::after{content:" \\25B2"}th[data-dir=desc]::after{content:" \\25BC"}
+tr.first td{background:#eef8ee}.note{background:#fff8e1;border-left:4px solid #f0b400;padding:6px 10px;margin:8px 0}
+.gallery{display:flex;flex-wrap:wrap;gap:14px}figure{margin:0;text-align:center;font-size:12px;max-width:620px}
+figure img{border:1px solid #ddd}.plots{display:flex;flex-wrap:wrap;gap:10px}.plots img{max-width:100%}
+.err{color:#a00}.scroll{overflow-x:auto}pre#selftest{display:none}
+"""
+
+SCRIPT = """
+(function(){
+  function key(row, i){
+    var c = row.cells[i]; if (!c) return [2, ""];
+    var v = c.getAttribute("data-v");
+    if (v !== null) { return v === "" ? [1, 0] : [0, parseFloat(v)]; }
+    return [0, c.textContent];
+  }
+  function cmp(a, b){ if (a[0] !== b[0]) return a[0] - b[0]; return a[1] < b[1] ? -1 : (a[1] > b[1] ? 1 : 0); }
+  function sortBy(th){
+    var table = th.closest("table"), i = Array.prototype.indexOf.call(th.parentNode.children, th);
+    var body = table.tBodies[0], rows = Array.prototype.slice.call(body.rows);
+    var asc = th.getAttribute("data-dir") !== "asc";
+    rows.sort(function(a, b){ var ka = key(a, i), kb = key(b, i);
+      if (ka[0] !== kb[0]) return ka[0] - kb[0]; return asc ? cmp(ka, kb) : -cmp(ka, kb); });
+    rows.forEach(function(r){ body.appendChild(r); });
+    Array.prototype.forEach.call(th.parentNode.children, function(h){ h.removeAttribute("data-dir"); });
+    th.setAttribute("data-dir", asc ? "asc" : "desc");
+  }
+  document.querySelectorAll("table.sortable th").forEach(function(th){
+    th.addEventListener("click", function(){ sortBy(th); });
+  });
+  var m = /[?&]selftest(?:=([^&]*))?/.exec(location.search);
+  if (m) {  // click a header of the first sortable table twice; record the column after each click
+    var want = decodeURIComponent(m[1] || "method setting"), out = document.getElementById("selftest");
+    var table = document.querySelector("table.sortable"), heads = table.tHead.rows[0].cells, i = -1;
+    for (var k = 0; k < heads.length; k++) { if (heads[k].textContent === want) i = k; }
+    if (i < 0) { out.textContent = JSON.stringify({error: "no column " + want}); return; }
+    var col = function(){ return Array.prototype.map.call(table.tBodies[0].rows, function(r){ return r.cells[i].textContent; }); };
+    var res = {table: table.id, column: want, before: col()};
+    heads[i].click(); res.first = col(); res.first_dir = heads[i].getAttribute("data-dir");
+    heads[i].click(); res.second = col(); res.second_dir = heads[i].getAttribute("data-dir");
+    out.textContent = JSON.stringify(res);
+  }
+})();
+"""
+
+
+def esc(text) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def data_uri(png: bytes) -> str:
+    return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
+
+
+def _cell(v, fmt: str) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return f'<td class="t">{esc(v)}</td>'
+    if isinstance(v, (int, float, np.integer, np.floating)):
+        f = float(v)
+        if math.isnan(f):
+            return '<td data-v=""></td>'
+        shown = str(int(v)) if isinstance(v, (int, np.integer)) else fmt.format(f)
+        return f'<td data-v="{f!r}">{esc(shown)}</td>'
+    return f'<td class="t">{esc("" if v is None else v)}</td>'
+
+
+def table(df: pd.DataFrame, table_id: str, fmt: str = "{:.3g}", first: bool = False) -> str:
+    """A sortable ``<table>``; numbers carry their exact value in ``data-v`` (for sorting)."""
+    head = "".join(f'<th class="{"" if pd.api.types.is_numeric_dtype(df[c]) else "t"}">{esc(c)}</th>' for c in df.columns)
+    rows = []
+    for i, r in enumerate(df.itertuples(index=False)):
+        cls = ' class="first"' if first and i == 0 else ""
+        rows.append(f"<tr{cls}>" + "".join(_cell(v, fmt) for v in r) + "</tr>")
+    return (f'<div class="scroll"><table class="sortable" id="{esc(table_id)}"><thead><tr>{head}</tr></thead>'
+            f'<tbody>{"".join(rows)}</tbody></table></div>')
+
+
+def _renderings(items: list[dict]) -> str:
+    if not items:
+        return "<p>No renderings (not asked for).</p>"
+    parts, model = [], None
+    for it in items:
+        if it["model"] != model:
+            if model is not None:
+                parts.append("</div>")
+            model = it["model"]
+            parts.append(f"<h4>{esc(model)}</h4><div class=\"gallery\">")
+        title = esc(it["setting"])
+        if "error" in it:
+            parts.append(f'<figure><figcaption><b>{title}</b> (key {it["key"]})<br>'
+                         f'<span class="err">{esc(it["error"])}</span></figcaption></figure>')
+            continue
+        imgs = f'<img alt="{title} shaded" src="{data_uri(it["shaded"])}">'
+        cap = f"<b>{title}</b>"
+        if "heat" in it:
+            imgs += f'<img alt="{title} MSDM2 map" src="{data_uri(it["heat"])}">'
+            run = it.get("run_msdm2")
+            same = "" if run is None or math.isnan(run) else f", run {run:.4f}"
+            if same and abs(it["msdm2"] - run) > 0.01 * max(abs(run), 1e-12):
+                same += (' <span class="err">(not the run\'s mesh: the method\'s code or the model changed '
+                         'since the run)</span>')
+            cap += (f" (key {it['key']}): shaded | MSDM2 local map, 0 (light) to {it['heat_max']:.3g} (dark red); "
+                    f"global MSDM2 re-embedded {it['msdm2']:.4f}{same}")
+        parts.append(f"<figure>{imgs}<figcaption>{cap}</figcaption></figure>")
+    parts.append("</div>")
+    return "".join(parts)
+
+
+def page(lgs, sources, wang, columns, families) -> str:
+    """The whole page: leagues (ranking per model, Wang tables, plots, renderings).
+
+    ``wang``: per league (league, [(model, baseline, robustness)]); ``columns(ranking)``: the
+    ranking columns shown; ``families``: the attack families the error averages. This module
+    imports nothing of ``bench``: the leaderboard hands it everything.
+    """
+    body = ["<h1>meshmark leaderboard</h1>",
+            "<p>Runs: " + ", ".join(f"<code>{esc(s.path)}</code>" for s in sources) + "</p>",
+            "<p><b>error</b> = mean BER (1 &minus; &rho; for a zero-bit setting) over the geometry attacks ("
+            + esc(", ".join(families)) + "), every level weighted alike; lower ranks higher. A league is one "
+            "calibration target: methods are only compared at the same embedding distortion. d_MRMS in % of the "
+            "bounding-box diagonal, times in seconds. Click a column header to sort.</p>",
+            "<ul>" + "".join(f'<li><a href="#league-{i}">{esc(lg.title)}</a></li>' for i, lg in enumerate(lgs)) + "</ul>"]
+    for i, (lg, tables) in enumerate(wang):
+        body.append(f'<h2 id="league-{i}">{esc(lg.title)}</h2>')
+        body += [f'<p class="note">{esc(n).replace("**", "")}</p>' for n in lg.notes]
+        body.append("<h3>Ranking</h3>")
+        for j, (model, r) in enumerate(lg.ranking.groupby("model", sort=False) if len(lg.ranking) else []):
+            body += [f"<h4>{esc(model)}</h4>", table(r[columns(r)], f"rank-{i}-{j}", first=True)]
+        body.append("<h3>Wang et al. 2010 tables</h3>")
+        for j, (model, base, rob) in enumerate(tables):
+            body += [f"<h4>{esc(model)}: baseline</h4>", table(base, f"base-{i}-{j}", "{:.4g}"),
+                     f"<h4>{esc(model)}: robustness (BER, or &rho; for zero-bit)</h4>", table(rob, f"rob-{i}-{j}", "{:.3f}")]
+        body.append('<h3>Robustness curves and robustness against distortion</h3><div class="plots">')
+        body += [f'<img alt="{esc(name)}" src="{data_uri(png)}">' for name, png in lg.figures.items()]
+        body.append("</div><h3>Watermarked models (first key)</h3>")
+        body.append(_renderings(lg.renderings))
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>meshmark leaderboard</title>"
+            f"<style>{STYLE}</style></head><body>{''.join(body)}<pre id=\"selftest\"></pre>"
+            f"<script>{SCRIPT}</script></body></html>\n")

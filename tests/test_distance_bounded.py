@@ -1,0 +1,166 @@
+"""Issue 15: the bounded grid search (``engine="grid"``, the default) gives libigl's floats.
+
+Every test compares against libigl itself (``igl.AABB.squared_distance`` for every sample, the
+``igl`` engine, or ``igl.point_simplex_squared_distance``), sample by sample and bit for bit.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bench.metrics import distance as D
+from bench.metrics.distance import CellGrid, metro_sample_points, surface_distance
+from watermark.mesh import Mesh, load_mesh
+
+PAIRS = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "pairs"
+PAIR_FILES = sorted(p.name for p in PAIRS.glob("*__*.off")) if PAIRS.is_dir() else []
+needs_pairs = pytest.mark.skipif(not PAIR_FILES, reason=f"reference pairs not found at {PAIRS}")
+
+pytestmark = pytest.mark.skipif(D.njit is None, reason="numba is not installed (the grid engine is libigl then)")
+
+
+def _igl_sq(target: Mesh, points: np.ndarray) -> np.ndarray:
+    import igl
+
+    tree = igl.AABB()
+    tree.init(target.vertices, target.faces)
+    return tree.squared_distance(target.vertices, target.faces, points)[0]
+
+
+def _grid_sq(target: Mesh, points: np.ndarray, threads: int = 1) -> tuple[np.ndarray, int]:
+    """Grid search with libigl for the given-up points, as the engine does; and how many gave up."""
+    grid = CellGrid(target.vertices, target.faces)
+    d2 = grid.squared_distances(points, threads=threads)
+    gave_up = int(np.isnan(d2).sum())
+    far = np.isnan(d2)
+    if gave_up:
+        d2[far] = _igl_sq(target, points[far])
+    return d2, gave_up
+
+
+def _assert_same_per_sample(a: Mesh, b: Mesh) -> dict:
+    """Both directions, every Metro sample: grid == libigl bit for bit; the engines' outputs equal."""
+    n_target = int(D.METRO_SAMPLES_PER_FACE * max(a.n_faces, b.n_faces))
+    gave_up = {}
+    for name, src, dst in (("fwd", a, b), ("bwd", b, a)):
+        pts = metro_sample_points(src, n_target)
+        ours, gave_up[name] = _grid_sq(dst, pts)
+        ref = _igl_sq(dst, pts)
+        mismatch = np.flatnonzero(ours != ref)
+        assert len(mismatch) == 0, (f"{name}: {len(mismatch)} of {len(pts)} samples differ, e.g. sample "
+                                    f"{mismatch[0]}: {ours[mismatch[0]]!r} vs libigl {ref[mismatch[0]]!r}")
+    assert surface_distance(a, b) == surface_distance(a, b, engine="igl")
+    return gave_up
+
+
+@needs_pairs
+@pytest.mark.parametrize("attacked", PAIR_FILES, ids=[f.removesuffix(".off") for f in PAIR_FILES])
+def test_reference_pairs_bit_identical(attacked):
+    original = attacked.split("__")[0] + ".off"
+    _assert_same_per_sample(load_mesh(PAIRS / original), load_mesh(PAIRS / attacked))
+
+
+ATTACKS = [
+    ("noise_uniform", {"amplitude": 0.003}),
+    ("noise_gaussian", {"sigma": 0.0005}),
+    ("smooth_laplacian", {}),
+    ("quantize", {"bits": 8}),
+    ("simplify", {"edges_removed": 0.5}),
+    ("subdivide_loop", {}),
+    ("subdivide_midpoint", {}),
+    ("rotate", {"degrees": 1.0}),
+    ("translate", {"offset": [0.3, 0.0, 0.0]}),
+    ("crop", {"keep": 0.7}),
+]
+
+
+@pytest.mark.parametrize("name,params", ATTACKS, ids=[a for a, _ in ATTACKS])
+def test_attacked_pairs_bit_identical(name, params, sphere):
+    from attacks import apply_attack
+
+    cow = load_mesh("pymeshlab:cow")
+    for mesh, seed in ((cow, 3), (sphere, 11)):
+        attacked = apply_attack(name, mesh, seed=seed, **params)
+        gave_up = _assert_same_per_sample(mesh, attacked)
+        if name == "translate":  # 0.3 diagonals away: most bounds are many cells wide
+            assert gave_up["fwd"] > 0 and gave_up["bwd"] > 0
+
+
+def test_far_samples_are_handed_to_libigl_and_near_ones_are_not(sphere):
+    moved = sphere.with_vertices(sphere.vertices + [10.0, 0.0, 0.0])
+    pts = metro_sample_points(sphere, 10 * sphere.n_faces)
+    d2 = CellGrid(moved.vertices, moved.faces).squared_distances(pts, threads=1)
+    assert np.isnan(d2).all()  # every bound spans far more than GRID_MAX_SPAN cells
+    near = CellGrid(sphere.vertices, sphere.faces).squared_distances(pts, threads=1)
+    assert not np.isnan(near).any()
+    assert near.max() < 1e-28  # the samples lie on that surface
+
+
+def test_threads_give_the_same_floats(sphere):
+    """Chunks per thread start without a warm bound (a query in an empty cell may then be handed
+    to libigl), so which samples go to libigl may differ; the distances do not."""
+    rng = np.random.default_rng(5)
+    b = sphere.with_vertices(sphere.vertices + rng.normal(scale=0.01, size=sphere.vertices.shape))
+    pts = metro_sample_points(sphere, 60 * sphere.n_faces)  # > 50,000 points: the threaded path
+    assert len(pts) > 50_000
+    ref = _igl_sq(b, pts)
+    for threads in (1, 2, 3):
+        d2, _ = _grid_sq(b, pts, threads=threads)
+        assert np.array_equal(d2, ref), threads
+
+
+def test_point_triangle_kernel_is_libigls_arithmetic():
+    """Random points against random, needle, collinear and repeated-vertex triangles, every
+    Voronoi region: the compiled kernel's floats are ``igl.point_simplex_squared_distance``'s."""
+    import igl
+
+    rng = np.random.default_rng(0)
+    tris = [rng.normal(size=(3, 3)) for _ in range(40)]
+    tris += [np.array([[0, 0, 0], [1, 0, 0], [1 + 1e-9, 1e-9, 0]]),  # needle
+             np.array([[0, 0, 0], [1, 1, 1], [2, 2, 2.0]]),  # collinear
+             np.array([[0.3, 0.1, 0], [0.3, 0.1, 0], [1, 2, 3.0]]),  # a == b
+             np.array([[1.0, 2, 3], [1.0, 2, 3], [1.0, 2, 3]])]  # a point
+    n_checked = 0
+    for t in tris:
+        V = np.ascontiguousarray(t, dtype=np.float64)
+        F = np.array([[0, 1, 2]])
+        pts = np.vstack([V.mean(axis=0) + rng.normal(scale=2.0, size=(60, 3)), V, (V[0] + V[1]) / 2])
+        for p in pts:
+            ours = D._point_triangle_sqr(p[0], p[1], p[2], V.reshape(9))
+            ref = igl.point_simplex_squared_distance(p, V, F, 0)[0]
+            assert ours == ref or (math.isnan(ours) and math.isnan(ref)), (t.tolist(), p.tolist(), ours, ref)
+            n_checked += 1
+    assert n_checked == len(tris) * 64
+
+
+@pytest.mark.parametrize("model", ["pymeshlab:cow", "pymeshlab:bunny"])
+def test_compiled_sampling_is_the_numpy_sampling(model):
+    """Metro's sampling: the compiled edge and face point generators give the floats (and the
+    order) of the numpy/Python version they replace."""
+    mesh = load_mesh(model)
+    n_target = 10 * mesh.n_faces
+    v = mesh.vertices
+    area = float(mesh.face_areas.sum())
+    referenced = np.unique(mesh.faces)
+    budget = n_target - len(referenced)
+    edges = mesh.edges_unique
+    p0, p1 = v[edges[:, 0]], v[edges[:, 1]]
+    owed = np.cumsum(np.linalg.norm(p1 - p0, axis=1) * math.sqrt(budget / area))
+    counts = np.diff(np.floor(owed), prepend=0.0).astype(np.int64)
+    owner = np.repeat(np.arange(len(edges)), counts)
+    step = np.arange(len(owner)) - np.repeat(np.cumsum(counts) - counts, counts) + 1
+    edge_ref = p0[owner] + (p1 - p0)[owner] / (counts[owner] + 1)[:, None] * step[:, None]
+    budget -= len(referenced) + len(edge_ref)
+    face_ref = D._similar_triangle_samples_py(v[mesh.faces], mesh.face_areas * (budget / area))
+    expected = np.concatenate([v[referenced], edge_ref, face_ref])
+    got = metro_sample_points(mesh, n_target)
+    assert got.shape == expected.shape
+    assert np.array_equal(got, expected)
+
+
+def test_unknown_engine_is_an_error(sphere):
+    with pytest.raises(ValueError, match="unknown distance engine 'fast'"):
+        surface_distance(sphere, sphere, engine="fast")

@@ -1,0 +1,271 @@
+"""Tests of ``wang2011_moments`` (blind, SCS quantisation of cylindrical-patch volume moments).
+
+Independent expectations: trimesh's mass properties (volume, centre of mass, inertia tensor), the
+third moment of a unit cube computed by hand, similarity invariance of the canonical pose, the
+SCS lattice written out here, and the binomial spread of a fair coin for wrong keys.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from attacks import apply_attack
+from conftest import SIMILARITIES, shared_path
+from watermark import wang2011 as w
+from watermark.base import get_method, payload_from_key
+from watermark.errors import ParameterError
+from watermark.mesh import Mesh, load_mesh
+
+NAME = "wang2011_moments"
+VENUS = ("models", "venus_jigsaw_remesh_14303v_28602f.stl")
+
+
+@pytest.fixture(scope="module")
+def method():
+    return get_method(NAME)
+
+
+@pytest.fixture(scope="module")
+def marked(method, cow):
+    out = {}
+
+    def get(which):
+        if which not in out:
+            if which == "venus":
+                mesh = load_mesh(shared_path(*VENUS))
+            else:
+                mesh = cow if which == "cow" else load_mesh(f"pymeshlab:{which}")
+            wm, rec = method.embed(mesh, 3)
+            out[which] = (mesh, wm, rec)
+        return out[which]
+
+    return get
+
+
+def test_registered_blind_with_float_strength(method):
+    assert method.blind is True
+    assert {p.name: p for p in method.params}["alpha"].kind == "float"
+
+
+def test_volume_moments_match_trimesh_mass_properties(cow):
+    vol, m1, m2 = w.volume_moments(cow.vertices, cow.faces)
+    t = trimesh.Trimesh(cow.vertices, cow.faces, process=False)
+    assert vol == pytest.approx(t.volume, rel=1e-10)
+    c = m1 / vol
+    assert np.allclose(c, t.center_mass, atol=1e-10)
+    central = m2 - vol * np.outer(c, c)
+    inertia = np.trace(central) * np.eye(3) - central  # density 1
+    assert np.allclose(inertia, t.moment_inertia, atol=1e-10 * np.abs(inertia).max())
+
+
+def test_third_moment_of_unit_cube_by_hand():
+    """integral over [0, 1]^3 of x^3 dV = 1/4 (and y^3, z^3); of the cube [-1/2, 1/2]^3, 0."""
+    box = trimesh.creation.box(extents=[1, 1, 1])
+    v = box.vertices + 0.5
+    f = box.faces
+    vol = np.einsum("ij,ij->i", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])) / 6.0
+    assert np.allclose(w.third_moments(v, f, vol), 0.25)
+    v0 = box.vertices
+    vol0 = np.einsum("ij,ij->i", v0[f[:, 0]], np.cross(v0[f[:, 1]], v0[f[:, 2]])) / 6.0
+    assert np.allclose(w.third_moments(v0, f, vol0), 0.0, atol=1e-15)
+
+
+def test_canonical_pose_is_similarity_invariant(cow):
+    f0 = w.normalise(cow.vertices, cow.faces, "major")
+    u0 = f0.to_frame(cow.vertices)
+    assert np.allclose(w.volume_moments(u0, cow.faces)[0] * f0.sign, 1.0)
+    for seed, (name, kw) in enumerate(SIMILARITIES[:-1]):
+        t = apply_attack(name, cow, seed=seed, **kw)
+        f1 = w.normalise(t.vertices, t.faces, "major")
+        assert np.allclose(f1.to_frame(t.vertices), u0, atol=1e-9), name
+
+
+def test_cell_moments_add_up_to_the_volume(cow):
+    f0 = w.normalise(cow.vertices, cow.faces, "major")
+    u = f0.to_frame(cow.vertices)
+    for assign in ("soft", "centroid", "corners"):
+        cells = w.cut_cells(u, cow.faces, 16, 8, "sine", assign)
+        assert w.cell_moments(u, cow.faces, cells, f0.sign).sum() == pytest.approx(1.0, abs=1e-12)
+
+
+def test_record_is_small_json_and_complete(marked):
+    mesh, _, rec = marked("cow")
+    text = json.dumps(rec)
+    assert len(text) < 4000
+    back = json.loads(text)
+    assert back["method"] == NAME and back["key"] == 3
+    assert back["payload"] == payload_from_key(3, 64).tolist()
+    assert len(set(back["cells"])) == 64 and back["converged"] is True
+    assert len(back["offsets"]) == 64 and all(0 <= o < back["params"]["alpha"] for o in back["offsets"])
+
+
+def test_embedded_moments_sit_in_their_scs_zone(marked, method):
+    """Every chosen cell's moment M satisfies M = d + b Delta/2 + k Delta + e, k integer,
+    |e| <= (1 - alpha_scs) Delta / 2 (+ slack), with b its payload bit."""
+    mesh, wm, rec = marked("cow")
+    p = rec["params"]
+    step = p["alpha"]
+    frame = w.normalise(wm.vertices, wm.faces, p["axis"])
+    u = frame.to_frame(wm.vertices)
+    cells = w.cut_cells(u, wm.faces, p["n_theta"], p["n_z"], p["mask"], p["assign"], p["quadrature"])
+    m = w.cell_moments(u, wm.faces, cells, frame.sign)[rec["cells"]]
+    assert method.dithers(3, 64, step).shape == (64,)
+    d = method.effective_dithers(3, p, rec["offsets"])
+    b = np.asarray(rec["payload"])
+    r = (m - d - b * step / 2) / step
+    e = (r - np.round(r)) * step
+    assert np.all(np.abs(e) <= (1 - p["alpha_scs"]) * step / 2 + 2e-3 * step)
+    # and the unmarked cow is not: its moments are spread over the whole cell
+    f0 = w.normalise(mesh.vertices, mesh.faces, p["axis"])
+    u0 = f0.to_frame(mesh.vertices)
+    c0 = w.cut_cells(u0, mesh.faces, p["n_theta"], p["n_z"], p["mask"], p["assign"], p["quadrature"])
+    r0 = (w.cell_moments(u0, mesh.faces, c0, f0.sign)[rec["cells"]] - d - b * step / 2) / step
+    assert np.mean(np.abs(r0 - np.round(r0)) > 0.2) > 0.3
+
+
+@pytest.mark.parametrize("which", ["bunny", "cow", "venus"])
+def test_ber_zero_without_attack_and_after_similarities_and_reorder(which, marked, method):
+    mesh, wm, rec = marked(which)
+    for seed, (name, kw) in enumerate([("none", {})] + SIMILARITIES):
+        tested = apply_attack(name, wm, seed=seed, **kw)
+        r = method.extract(tested, rec)  # blind: no original
+        assert (r.ber, r.rho) == (0.0, 1.0), (which, name, kw, r)
+        assert r.bits == rec["payload"]
+
+
+def test_flipped_orientation_reads_the_same(marked, method):
+    mesh, wm, rec = marked("cow")
+    flipped = Mesh(wm.vertices, wm.faces[:, ::-1])
+    assert method.extract(flipped, rec).ber == 0.0
+
+
+def test_extraction_ignores_the_original(marked, method):
+    mesh, wm, rec = marked("cow")
+    a = method.extract(wm, rec)
+    b = method.extract(wm, rec, original=load_mesh("pymeshlab:bunny"))
+    assert a.to_dict() == b.to_dict()
+
+
+def test_wrong_keys_read_about_half_the_bits(marked, method):
+    mesh, wm, rec = marked("cow")
+    bers = [method.extract(wm, {**rec, "key": k}).ber for k in range(100, 110)]
+    assert abs(np.mean(bers) - 0.5) < 0.1   # 640 fair bits: sd 0.02
+    assert max(bers) < 0.85 and min(bers) > 0.15
+
+
+def test_noise_degrades_ber_monotonically_over_keys(method, cow):
+    levels = [0.0, 0.001, 0.003, 0.01]
+    ber = np.zeros((3, len(levels)))
+    for i, key in enumerate((11, 12, 13)):
+        wm, rec = method.embed(cow, key)
+        for j, a in enumerate(levels):
+            ber[i, j] = method.extract(apply_attack("noise_uniform", wm, seed=100 + key, amplitude=a), rec).ber
+    mean = ber.mean(axis=0)
+    assert mean[0] == 0.0
+    assert np.all(np.diff(mean) >= -0.03), mean
+    assert mean[-1] > 0.25 and mean[-1] > mean[1] + 0.1, mean
+
+
+def test_explicit_payload_round_trips(method, cow):
+    payload = [1, 1, 0, 1] * 8
+    wm, rec = method.embed(cow, 9, payload=payload, n_bits=32)
+    assert rec["payload"] == payload
+    r = method.extract(apply_attack("similarity", wm, seed=4), rec)
+    assert r.bits == payload and r.ber == 0.0
+
+
+def test_recomputed_candidates_round_trip(method, cow):
+    wm, rec = method.embed(cow, 5, candidates="recompute")
+    assert method.extract(apply_attack("rotate", wm, seed=1), rec).ber == 0.0
+
+
+def test_open_mesh_is_refused(method, cow):
+    open_cow = Mesh(cow.vertices, cow.faces[1:], "open_cow")
+    with pytest.raises(ParameterError, match="closed"):
+        method.embed(open_cow, 1)
+
+
+def test_open_tested_mesh_still_extracts(marked, method):
+    mesh, wm, rec = marked("cow")
+    r = method.extract(Mesh(wm.vertices, wm.faces[1:]), rec)
+    assert r.extra["closed"] is False and 0.0 <= r.ber <= 1.0
+
+
+@pytest.mark.parametrize("bad", [{"alpha": 0.0}, {"alpha": 0.5}, {"alpha_scs": 0.4}, {"n_bits": 0},
+                                 {"assign": "nearest"}, {"solver": "secant"}, {"alhpa": 1e-4},
+                                 {"n_theta": 4, "n_z": 4}])
+def test_bad_parameters_are_refused(method, cow, bad):
+    with pytest.raises(ParameterError):
+        method.embed(cow, 1, **bad)
+
+
+def test_bad_payload_and_foreign_record_are_refused(method, cow, marked):
+    with pytest.raises(ParameterError):
+        method.embed(cow, 1, payload=[0, 1])
+    mesh, wm, rec = marked("cow")
+    with pytest.raises(ParameterError):
+        method.extract(wm, {**rec, "method": "cho2007_mean"})
+
+
+def test_embedding_is_deterministic(method, cow):
+    a, ra = method.embed(cow, 4)
+    b, rb = method.embed(Mesh(cow.vertices.copy(), cow.faces.copy()), 4)
+    assert np.array_equal(a.vertices, b.vertices) and ra == rb
+
+
+def test_local_jacobian_equals_full_finite_differences(method, cow):
+    """The Jacobian that evaluates only the faces each cell moves equals forward differences of
+    the full moment evaluation (every face, assignment recomputed)."""
+    p = method.validate({})
+    frame, u, cells = method._analyse(cow.vertices, cow.faces, p)
+    chosen = method.select(cells, u, cow.faces, 1, p, "cow")
+    moved = np.unique(cells.vertex_cell)
+    full = method._mover(u, cow.faces, cells, frame, moved, chosen, True)
+    m0 = full(np.zeros(len(moved)))[0]
+    jac = method._jacobian(u, cow.faces, cells, frame, moved, chosen, True, 1e-4)
+    for j in (0, len(moved) // 2, len(moved) - 1):
+        e = np.zeros(len(moved))
+        e[j] = 1e-4
+        assert np.allclose(jac[:, j], (full(e)[0] - m0) / 1e-4, rtol=1e-6, atol=1e-9 * np.abs(jac).max())
+
+
+def test_midpoint_subdivision_is_read_through_the_face_samples(marked, method, cow):
+    """Midpoint subdivision leaves the surface as it is; the face samples (quadrature 2) of a face
+    and of its four children nearly coincide, the single centroid (quadrature 0) does not. On the
+    cow (45 faces per cell) 16 samples read at most 2 of 64 bits wrong (keys 1-5: 0 to 2), the
+    centroid about half."""
+    mesh, wm, rec = marked("cow")
+    assert method.extract(apply_attack("subdivide_midpoint", wm, seed=0), rec).ber <= 2 / 64
+    wm0, rec0 = method.embed(cow, 3, quadrature=0)
+    assert method.extract(apply_attack("subdivide_midpoint", wm0, seed=0), rec0).ber > 0.2
+
+
+def test_face_samples_are_the_subtriangle_centroids():
+    """Level 1: the centroids of the 4 midpoint children of the triangle (0,0), (1,0), (0,1)."""
+    a, b = w.face_samples(1)
+    got = sorted(zip(np.round(a, 12), np.round(b, 12)))
+    children = [[(0, 0), (.5, 0), (0, .5)], [(.5, 0), (1, 0), (.5, .5)], [(0, .5), (.5, .5), (0, 1)],
+                [(.5, 0), (.5, .5), (0, .5)]]
+    want = sorted((round(np.mean([p[0] for p in c]), 12), round(np.mean([p[1] for p in c]), 12)) for c in children)
+    assert got == want
+    assert len(w.face_samples(2)[0]) == 16
+
+
+def test_distortion_is_proportional_to_alpha(method, cow):
+    """dither=anchored: every cell moves a key-drawn share of Delta, so d_MRMS(2 alpha) = 2 d_MRMS(alpha)
+    (to the small nonlinearity of the deformation): the calibration's search needs a monotone curve."""
+    from bench.metrics import measure
+
+    d = [measure(["mrms"], cow, method.embed(cow, 6, alpha=a)[0])["mrms"] for a in (5e-5, 1e-4)]
+    assert d[1] / d[0] == pytest.approx(2.0, rel=0.05)
+
+
+def test_key_only_dither_round_trips(method, cow):
+    wm, rec = method.embed(cow, 8, dither="key")
+    assert rec["offsets"] is None
+    assert method.extract(apply_attack("similarity", wm, seed=3), rec).ber == 0.0
+    with pytest.raises(ParameterError, match="offsets"):
+        method.extract(wm, {**rec, "params": {**rec["params"], "dither": "anchored"}})

@@ -1,0 +1,577 @@
+"""Wang, Lavoue, Denis, Baskurt 2011: blind watermarking by volume moments, ``wang2011_moments``.
+
+Reference: K. Wang, G. Lavoue, F. Denis, A. Baskurt, "Robust and blind mesh watermarking based on
+volume moments", Computers & Graphics 35(1):1-19, 2011. Only the abstracts could be read
+(``../shared/docs/wang2011-volume-moments.md``); the steps they name are implemented as below, and
+every detail they leave open is one of that outline's readings (R1-R7) and a parameter
+(``docs/wang2011-method.md``).
+
+1. Moments (R1): m_pqr = integral of x^p y^q z^r over the solid, summed over the signed tetrahedra
+   (origin, a, b, c) of the faces in closed form: V = a . (b x c) / 6, the first order V (a + b +
+   c) / 4, the second V / 20 (sum_corners p_i p_j + (sum p_i)(sum p_j)) and, along an axis, the
+   third V / 20 h_3(a, b, c) (h_3 the complete homogeneous symmetric polynomial of degree 3: the
+   integral of a degree-k form over a simplex is vol k! d! / (k + d)! h_k of its corners).
+2. Normalisation (R2): translate the centre of mass to the origin, scale by |m_000|^(1/3) (volume
+   1), rotate to the eigenvectors of the central second-order moment matrix (descending
+   eigenvalues), each axis's sign fixed by the sign of its third-order moment. Face orientation
+   does not matter: the moments are taken with the sign that makes the volume positive.
+3. Patches (R3): cylindrical coordinates (r, theta, z) about the principal axis (``axis``: the
+   major one, of the largest eigenvalue, or the minor one); theta in [-pi, pi) cut into
+   ``n_theta`` equal sectors, z between the lowest and highest vertex into ``n_z`` equal slices; a
+   face belongs to the cell of its centroid, a vertex (for the mask) to the cell it lies in.
+   Candidate cells hold at least ``min_faces`` faces; a keyed permutation of the cells orders them
+   and bit j goes to the j-th candidate. ``candidates: record`` keeps those n_bits cell ids in the
+   record (key-side information, independent of the original mesh: extraction stays blind);
+   ``recompute`` re-selects them on the tested mesh by the same rule.
+4. Bit insertion (R4): the patch moment M = sum over its faces of the signed tetrahedron volume
+   (normalised units, the whole volume is 1). Scalar Costa scheme with step Delta = ``alpha`` (a
+   share of the volume) and a key dither d_j uniform in [0, Delta): the lattice of bit b is
+   Delta Z + d_j + b Delta / 2, Q_b(M) its nearest point, and the target is
+   M + alpha_scs (Q_b(M) - M) (``alpha_scs``, the distortion compensation). Extraction reads
+   b = round((M - d_j) / (Delta / 2)) mod 2. ``dither: anchored`` (default; a deviation) adds to
+   d_j the original moment mod Delta, kept in the record: every cell then moves a key-drawn share
+   of Delta, so the distortion is proportional to ``alpha`` and the sweep's calibration can
+   search it (with the key dither alone, ``dither: key``, it jumps by +-30 % as alpha varies).
+5. Deformation (R5): every vertex of a cell moves radially (x and y of the canonical frame times
+   1 + t w_v, z unchanged), w_v the mask sin(pi f_theta) sin(pi f_z) of its position (f_theta,
+   f_z) in its cell (``mask: sine``; ``flat``: w = 1), zero at the cell border. The factors t of
+   all cells are found together (``solver: newton``): chord Newton on the joint system "chosen
+   cell moments = targets", Jacobian by forward differences over the faces each cell moves
+   (``_jacobian``), minimum-displacement least squares. ``solver: bisect`` is the outline's
+   per-cell bisection, which ignores the coupling of neighbouring cells.
+6. Compensation (R6, the "causality problem"): moving cells moves the canonical pose (centre,
+   axes), and with it every cell. ``compensation: constrained`` (default) adds the pose to the
+   Newton system: every cell that has vertices is an unknown, and volume 1, first-order moments 0,
+   off-diagonal second-order moments 0 and the axial third-order moments (whose signs fix the
+   axes) are held, so the extractor's normalisation finds the same pose. The outline's other
+   reading, re-normalise and re-embed, is the outer loop of both modes (``compensation: passes``
+   alone): each pass re-analyses the current mesh and re-targets the chosen cells whose moment
+   left the SCS zone |M - Q_b(M)| <= (1 - alpha_scs) Delta / 2; it stops when every bit is in its
+   zone (``converged`` in the record) or after ``max_passes``.
+7. Closed meshes only (R7): embedding refuses a mesh with boundary edges (ParameterError; close it
+   first, e.g. with a hole-filling filter). Extraction computes on whatever it is given (an attack
+   may open the mesh, e.g. cropping); the result's ``closed`` says whether the tested mesh was.
+
+Deviations and readings (measured in ``docs/wang2011-method.md``): ``assign: soft`` (the default)
+shares a face's moment among the 4 cells around its centroid with bilinear weights about the
+cell centres, so that a face crossing a border does not carry its whole volume over (the
+outline's centroid rule is ``assign: centroid``); the weights are averaged over the centroids of
+the face's 4^quadrature sub-triangles (the surface integral of the hat functions, which midpoint
+subdivision keeps), and follow the moving vertices during the deformation. The z range is the
+vertices' extent along the axis (not published); the candidate rule is a face count only (the
+outline's "moment far enough from a cell boundary" is left to the SCS zone). ``rho`` is the normalised correlation of the embedded and extracted
++-1 bits (1 - 2 BER); ``p_value`` its normal tail (``watermark.base.correlation_p_value``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import (ExtractionResult, Method, check_payload, correlation, correlation_p_value, key_rng,
+                   payload_from_key, register_method)
+from .errors import MeshError, ParameterError
+from .mesh import Mesh
+from .params import Param
+
+RECORD_VERSION = 1
+CELL_TAG = 2011    # key stream of the cell permutation
+DITHER_TAG = 2012  # key stream of the SCS dithers
+ZONE_SLACK = 1e-3  # a moment within (1 - alpha_scs) Delta / 2 + ZONE_SLACK Delta of Q_b counts as on target
+
+
+def _triple(a, b, c) -> np.ndarray:
+    return np.einsum("ij,ij->i", a, np.cross(b, c))
+
+
+def volume_moments(v: np.ndarray, f: np.ndarray):
+    """Volume, first-order (3,) and second-order (3, 3) moments about the origin (R1).
+
+    Signed: an inward-oriented surface gives a negative volume (and moments of the same sign).
+    """
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    vol = _triple(a, b, c) / 6.0
+    s = a + b + c
+    m1 = (vol[:, None] * s).sum(axis=0) / 4.0
+    sq = np.einsum("fi,fj->ij", vol[:, None] * a, a) + np.einsum("fi,fj->ij", vol[:, None] * b, b) \
+        + np.einsum("fi,fj->ij", vol[:, None] * c, c) + np.einsum("fi,fj->ij", vol[:, None] * s, s)
+    return float(vol.sum()), m1, sq / 20.0
+
+
+def third_moments(u: np.ndarray, f: np.ndarray, vol: np.ndarray) -> np.ndarray:
+    """(3,) integral of x_k^3 over the solid for each axis k, from face volumes ``vol`` (R1)."""
+    x, y, z = u[f[:, 0]], u[f[:, 1]], u[f[:, 2]]
+    h3 = (x ** 3 + y ** 3 + z ** 3 + x * x * (y + z) + y * y * (x + z) + z * z * (x + y) + x * y * z)
+    return (vol[:, None] * h3).sum(axis=0) / 20.0
+
+
+@dataclass
+class Frame:
+    """The canonical pose (R2): u = (X - centre) @ axes.T / scale; ``sign`` makes the volume positive."""
+
+    centre: np.ndarray
+    axes: np.ndarray   # rows: x, y, z of the cylinder frame (z = the chosen principal axis)
+    scale: float
+    sign: float
+
+    def to_frame(self, x: np.ndarray) -> np.ndarray:
+        return (x - self.centre) @ self.axes.T / self.scale
+
+    def to_world(self, u: np.ndarray) -> np.ndarray:
+        return u @ self.axes * self.scale + self.centre
+
+
+def normalise(mesh_vertices: np.ndarray, faces: np.ndarray, axis: str) -> Frame:
+    """R2 on the given vertex positions; raises MeshError when the volume vanishes."""
+    v = np.asarray(mesh_vertices, dtype=np.float64)
+    vol, m1, m2 = volume_moments(v, faces)
+    size = float(np.abs(v - v.mean(axis=0)).max()) or 1.0
+    if not abs(vol) > 1e-12 * size ** 3:
+        raise MeshError("wang2011_moments: the mesh encloses no volume (open, flat or self-cancelling surface)")
+    centre = m1 / vol
+    cov = m2 / vol - np.outer(centre, centre)
+    evals, evecs = np.linalg.eigh(cov)
+    axes = evecs[:, ::-1].T.copy()            # descending: major, middle, minor
+    scale = abs(vol) ** (1.0 / 3.0)
+    u = (v - centre) @ axes.T / scale
+    fvol = _triple(u[faces[:, 0]], u[faces[:, 1]], u[faces[:, 2]]) / 6.0
+    sign = 1.0 if fvol.sum() > 0 else -1.0
+    third = sign * third_moments(u, faces, fvol)
+    axes[third < 0] *= -1.0
+    # cylinder frame rows (x, y, z): z is the principal axis, x, y the other two in order
+    order = [1, 2, 0] if axis == "major" else [0, 1, 2]
+    axes = axes[order]
+    u = (v - centre) @ axes.T / scale
+    fvol = _triple(u[faces[:, 0]], u[faces[:, 1]], u[faces[:, 2]]) / 6.0
+    sign = 1.0 if fvol.sum() > 0 else -1.0  # det(axes) may be -1: the orientation sign follows
+    return Frame(centre, axes, scale, sign)
+
+
+@dataclass
+class Cells:
+    """The cylindrical cells of a pose (R3)."""
+
+    n_theta: int
+    n_z: int
+    lo: float                # z range of the cells: the vertices' extent along the axis
+    width: float
+    assign: str              # soft: bilinear weights of the face centroid about the cell centres;
+                             # centroid: all to its centroid's cell; corners: 1/3 to each corner's cell
+    vertex_cell: np.ndarray  # (n,) cell each vertex lies in
+    corner_cell: np.ndarray  # (m, 3) cell of each face's corners
+    mask: np.ndarray         # (n,) mask weight of each vertex in its cell (R5)
+    samples: tuple = (np.array([1 / 3]), np.array([1 / 3]))  # (a, b): face points c0 + a e1 + b e2 (soft)
+
+    @property
+    def n_cells(self) -> int:
+        return self.n_theta * self.n_z
+
+    def locate(self, p: np.ndarray):
+        """Cell of each point and its fractional position (f_theta, f_z) in [0, 1] in that cell."""
+        t = (np.arctan2(p[:, 1], p[:, 0]) + np.pi) / (2 * np.pi) * self.n_theta
+        s = (p[:, 2] - self.lo) / self.width * self.n_z
+        ct = np.floor(t).astype(np.int64)
+        cz = np.floor(s).astype(np.int64)
+        ft, fz = t - ct, s - cz
+        ct %= self.n_theta
+        fz = np.where(cz >= self.n_z, 1.0, fz)
+        cz = np.clip(cz, 0, self.n_z - 1)
+        return cz * self.n_theta + ct, ft, np.clip(fz, 0.0, 1.0)
+
+    def assignment(self, corners: np.ndarray, f_idx: np.ndarray | None = None):
+        """(k, j) cells and weights that faces with corner positions ``corners`` (k, 3, 3) give
+        their moment to; computed from the current positions (a moved centroid moves its weights)."""
+        if self.assign == "corners":
+            cc = self.corner_cell if f_idx is None else self.corner_cell[f_idx]
+            return cc, np.full(cc.shape, 1.0 / 3.0)
+        if self.assign == "centroid":
+            return self.locate(corners.mean(axis=1))[0][:, None], np.ones((len(corners), 1))
+        a, b = self.samples
+        c0 = corners[:, 0]
+        g = (c0[:, None, :] + a[None, :, None] * (corners[:, 1] - c0)[:, None, :]
+             + b[None, :, None] * (corners[:, 2] - c0)[:, None, :]).reshape(-1, 3)
+        idx, wgt = self._bilinear(g)
+        k, n_s = len(corners), len(a)
+        return idx.reshape(k, 4 * n_s), wgt.reshape(k, 4 * n_s) / n_s
+
+    def _bilinear(self, g: np.ndarray):
+        """The 4 cells around each point and its bilinear weights about their centres."""
+        nt, nz = self.n_theta, self.n_z
+        t = (np.arctan2(g[:, 1], g[:, 0]) + np.pi) / (2 * np.pi) * nt - 0.5
+        s = np.clip((g[:, 2] - self.lo) / self.width * nz - 0.5, 0.0, nz - 1.0)
+        t0, s0 = np.floor(t), np.minimum(np.floor(s), max(nz - 2, 0))
+        a, b = t - t0, s - s0
+        t0 = t0.astype(np.int64) % nt
+        s0 = s0.astype(np.int64)
+        t1, s1 = (t0 + 1) % nt, np.minimum(s0 + 1, nz - 1)
+        b = np.where(s1 == s0, 0.0, b)
+        idx = np.stack([s0 * nt + t0, s0 * nt + t1, s1 * nt + t0, s1 * nt + t1], axis=1)
+        return idx, np.stack([(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b], axis=1)
+
+
+def face_samples(level: int) -> tuple[np.ndarray, np.ndarray]:
+    """Centroids of the 4^level triangles of the regular subdivision of a face, as (a, b) with
+    point = c0 + a (c1 - c0) + b (c2 - c0): the face is split as midpoint subdivision splits it, so
+    a face and its 4 midpoint children share their sample points one level apart."""
+    n = 2 ** level
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    up = i + j <= n - 1
+    down = i + j <= n - 2
+    a = np.r_[(i[up] + 1 / 3) / n, (i[down] + 2 / 3) / n]
+    b = np.r_[(j[up] + 1 / 3) / n, (j[down] + 2 / 3) / n]
+    return a, b
+
+
+def cut_cells(u: np.ndarray, faces: np.ndarray, n_theta: int, n_z: int, mask: str, assign: str,
+              quadrature: int = 0) -> Cells:
+    """R3 on canonical coordinates ``u``: the grid, each vertex's cell and mask weight (R5)."""
+    z = u[:, 2]
+    lo, hi = float(z.min()), float(z.max())
+    cells = Cells(n_theta, n_z, lo, (hi - lo) or 1.0, assign, np.zeros(0, np.int64), np.zeros((0, 3), np.int64),
+                  np.zeros(0))
+    vc, ft, fz = cells.locate(u)
+    cells.vertex_cell = vc
+    cells.corner_cell = vc[faces]
+    cells.mask = np.sin(np.pi * ft) * np.sin(np.pi * fz) if mask == "sine" else np.ones(len(u))
+    cells.samples = face_samples(quadrature)
+    return cells
+
+
+def cell_moments(u: np.ndarray, faces: np.ndarray, cells: Cells, sign: float) -> np.ndarray:
+    """(n_cells,) zero-order moment of every cell: signed tetrahedron volumes of its faces (R4)."""
+    corners = u[faces]
+    vol = sign * _triple(corners[:, 0], corners[:, 1], corners[:, 2]) / 6.0
+    idx, wgt = cells.assignment(corners)
+    return np.bincount(idx.ravel(), weights=(wgt * vol[:, None]).ravel(), minlength=cells.n_cells)
+
+
+def _face_terms(x: np.ndarray, with_globals: bool) -> np.ndarray:
+    """(k, 1 [+ 10]) per-face terms of faces given by their corners (k, 3, 3): the tetrahedron
+    volume [, and its contributions to volume, first-order (3), off-diagonal second-order (3) and
+    axial third-order (3) moments] (R1; unsigned: the caller applies the orientation sign)."""
+    a, b, c = x[:, 0], x[:, 1], x[:, 2]
+    vol = _triple(a, b, c) / 6.0
+    if not with_globals:
+        return vol[:, None]
+    s = a + b + c
+    sec = [(vol / 20.0) * (a[:, i] * a[:, j] + b[:, i] * b[:, j] + c[:, i] * c[:, j] + s[:, i] * s[:, j])
+           for i, j in ((0, 1), (0, 2), (1, 2))]
+    h3 = a ** 3 + b ** 3 + c ** 3 + a * a * (b + c) + b * b * (a + c) + c * c * (a + b) + a * b * c
+    return np.column_stack([vol, vol, vol[:, None] * s / 4.0, *sec, vol[:, None] * h3 / 20.0])
+
+
+def lattice_point(m: np.ndarray, bits: np.ndarray, dither: np.ndarray, step: float) -> np.ndarray:
+    """Q_b(M): the nearest point of Delta Z + d + b Delta / 2 (R4)."""
+    off = dither + bits * step / 2.0
+    return off + step * np.round((m - off) / step)
+
+
+def read_bits(m: np.ndarray, dither: np.ndarray, step: float) -> np.ndarray:
+    return (np.round((m - dither) / (step / 2.0)).astype(np.int64) % 2).astype(np.int8)
+
+
+@register_method
+class Wang2011(Method):
+    name = "wang2011_moments"
+    summary = "Wang, Lavoue, Denis, Baskurt 2011: SCS quantisation of cylindrical-patch volume moments (blind)"
+    blind = True
+    params = (
+        Param("alpha", "float", 1e-4, "strength: SCS quantisation step Delta of the patch moments (R4)",
+              "share of the mesh volume", low=0, high=0.1, low_open=True),
+        Param("alpha_scs", "float", 0.8, "SCS distortion compensation: target M + alpha_scs (Q_b(M) - M)",
+              low=0.5, high=1.0, low_open=True),
+        Param("n_bits", "int", 64, "payload bits (one per candidate cell)", "bits", low=1, high=4096),
+        Param("dither", "str", "anchored",
+              "SCS dither: key = uniform in [0, Delta) from the key (R4); anchored = that plus the original "
+              "moment mod Delta, kept in the record, so that every cell moves a key-drawn share of Delta "
+              "and the distortion grows in proportion to alpha (what calibration needs)",
+              choices=("anchored", "key")),
+        Param("n_theta", "int", 16, "sectors of the cylindrical domain (R3)", "cells", low=1, high=1024),
+        Param("n_z", "int", 8, "slices along the principal axis (R3)", "cells", low=1, high=1024),
+        Param("assign", "str", "soft",
+              "soft = a face's moment is shared by the 4 cells around its centroid with bilinear weights about the "
+              "cell centres; centroid = all to the cell of its centroid (R3); corners = a third to each corner's cell",
+              choices=("centroid", "corners", "soft")),
+        Param("quadrature", "int", 2,
+              "assign=soft: the weights are averaged over the centroids of the 4^quadrature sub-triangles "
+              "of each face (0: its centroid)", low=0, high=4),
+        Param("min_faces", "int", 20, "a candidate cell holds at least this many faces (R3)", "faces", low=1),
+        Param("axis", "str", "major", "cylinder axis: principal axis of the largest or smallest moment",
+              choices=("major", "minor")),
+        Param("candidates", "str", "record",
+              "bit-carrying cells: kept in the record at embedding, or re-selected on the tested mesh",
+              choices=("record", "recompute")),
+        Param("mask", "str", "sine", "deformation mask in a cell: sin(pi f_theta) sin(pi f_z), or flat (R5)",
+              choices=("sine", "flat")),
+        Param("t_max", "float", 0.5, "largest radial factor |t| of a cell (R5)", low=0, high=10, low_open=True),
+        Param("solver", "str", "newton",
+              "reaching the target moments: joint chord-Newton over the chosen cells, or per-cell bisection (R5)",
+              choices=("newton", "bisect")),
+        Param("compensation", "str", "constrained",
+              "R6: constrained = the Newton system also holds the canonical pose's global moments (every "
+              "cell moves); passes = re-embedding passes only", choices=("constrained", "passes")),
+        Param("newton_steps", "int", 8, "chord-Newton steps per pass (solver: newton)", low=1, high=100),
+        Param("bisection_steps", "int", 30, "bisection steps per pass (solver: bisect)", low=1, high=200),
+        Param("max_passes", "int", 10, "most embedding passes (R6 compensation)", low=1, high=1000),
+        Param("threshold", "float", 0.5, "detected when rho > threshold (rho = 1 - 2 BER)", low=-1, high=1),
+    )
+
+    def select(self, cells: Cells, u: np.ndarray, faces: np.ndarray, key: int, p: dict, where: str) -> np.ndarray:
+        """(n_bits,) candidate cells in bit order (R3): keyed cell order, >= min_faces faces."""
+        counts = self.face_counts(cells, u, faces)
+        order = key_rng(key, CELL_TAG).permutation(cells.n_cells)
+        cand = order[counts[order] >= p["min_faces"]]
+        if len(cand) < p["n_bits"]:
+            raise ParameterError(
+                f"method {self.name}: {where} has {len(cand)} of {cells.n_cells} cells with >= "
+                f"{p['min_faces']} faces, fewer than n_bits={p['n_bits']}; lower n_bits or min_faces, "
+                f"or change n_theta x n_z")
+        return cand[:p["n_bits"]]
+
+    @staticmethod
+    def face_counts(cells: Cells, u: np.ndarray, faces: np.ndarray) -> np.ndarray:
+        idx, wgt = cells.assignment(u[faces])
+        return np.bincount(idx.ravel(), weights=wgt.ravel(), minlength=cells.n_cells)
+
+    def effective_dithers(self, key: int, p: dict, offsets) -> np.ndarray:
+        """d_j: the key dither (``dither: key``), or the key dither plus the original moment's
+        offset in the lattice, mod Delta (``anchored``)."""
+        d = self.dithers(key, p["n_bits"], p["alpha"])
+        if p["dither"] == "anchored":
+            d = np.mod(d + np.asarray(offsets, dtype=np.float64), p["alpha"])
+        return d
+
+    @staticmethod
+    def dithers(key: int, n_bits: int, step: float) -> np.ndarray:
+        return key_rng(key, DITHER_TAG).uniform(0.0, step, size=n_bits)
+
+    def _analyse(self, v: np.ndarray, faces: np.ndarray, p: dict):
+        frame = normalise(v, faces, p["axis"])
+        u = frame.to_frame(v)
+        cells = cut_cells(u, faces, p["n_theta"], p["n_z"], p["mask"], p["assign"], p["quadrature"])
+        return frame, u, cells
+
+    @staticmethod
+    def _mover(u, faces, cells, frame, moved_cells, read_cells, with_globals=False):
+        """f(t) -> (moments of ``read_cells`` [+ the 7 global moments], positions) when the vertices
+        of ``moved_cells[k]`` move radially by 1 + t_k w_v (R5)."""
+        slot = np.full(cells.n_cells, -1, dtype=np.int64)
+        slot[moved_cells] = np.arange(len(moved_cells))
+        vs = slot[cells.vertex_cell]
+        moving = vs >= 0
+        w = np.where(moving, cells.mask, 0.0)
+        vs = np.maximum(vs, 0)
+
+        def moments(t):
+            f = 1.0 + np.where(moving, t[vs], 0.0) * w
+            x = u.copy()
+            x[:, 0] *= f
+            x[:, 1] *= f
+            out = cell_moments(x, faces, cells, frame.sign)[read_cells]
+            if with_globals:
+                vol, m1, m2 = volume_moments(x, faces)
+                fvol = _triple(x[faces[:, 0]], x[faces[:, 1]], x[faces[:, 2]]) / 6.0
+                g = frame.sign * np.r_[vol, m1, m2[0, 1], m2[0, 2], m2[1, 2], third_moments(x, faces, fvol)]
+                out = np.r_[out, g]
+            return out, x
+
+        return moments
+
+    @staticmethod
+    def _jacobian(u, faces, cells, frame, moved, read, with_globals, eps):
+        """Forward-difference Jacobian of the read cells' moments (and the 10 pose moments) in the
+        radial factor of each moved cell. Only the faces with a moving corner in cell j change
+        when t_j does, so column j sums the change of their terms alone (about 3 m face
+        evaluations for all the columns together, instead of m per column)."""
+        n = len(moved)
+        slot = np.full(cells.n_cells, -1, dtype=np.int64)
+        slot[moved] = np.arange(n)
+        corner_slot = np.where(cells.mask[faces] > 0, slot[cells.vertex_cell[faces]], -1)  # (m, 3)
+        pairs = np.unique(np.stack([corner_slot.ravel(), np.repeat(np.arange(len(faces)), 3)], axis=1), axis=0)
+        pairs = pairs[pairs[:, 0] >= 0]
+        starts = np.searchsorted(pairs[:, 0], np.arange(n + 1))
+        row_of = np.full(cells.n_cells, -1, dtype=np.int64)
+        row_of[read] = np.arange(len(read))
+        jac = np.zeros((len(read) + (10 if with_globals else 0), n))
+        grow = 1.0 + eps * cells.mask
+        for j in range(n):  # one small evaluation per moved cell (its faces only)
+            fj = pairs[starts[j]:starts[j + 1], 1]
+            if not len(fj):
+                continue
+            corners = faces[fj]
+            x0 = u[corners]                                   # (k, 3 corners, 3)
+            x1 = x0.copy()
+            mine = (cells.vertex_cell[corners] == moved[j]) & (cells.mask[corners] > 0)
+            factor = np.where(mine, grow[corners], 1.0)
+            x1[..., 0] *= factor
+            x1[..., 1] *= factor
+            t0, t1 = _face_terms(x0, with_globals), _face_terms(x1, with_globals)
+            d = frame.sign * (t1 - t0)
+            c0, w0 = cells.assignment(x0, fj)
+            c1, w1 = cells.assignment(x1, fj)
+            after = (w1 * frame.sign * t1[:, :1]).ravel()
+            before = (w0 * frame.sign * t0[:, :1]).ravel()
+            col = np.bincount(np.r_[c1.ravel(), c0.ravel()], weights=np.r_[after, -before], minlength=cells.n_cells)
+            jac[:len(read), j] = col[read]
+            if with_globals:
+                jac[len(read):, j] = d[:, 1:].sum(axis=0)
+        return jac / eps
+
+    def _deform(self, u, faces, cells, frame, chosen, targets, p, cache=None):
+        """R5: radial factors t so that the moments of the ``chosen`` cells reach ``targets``.
+
+        ``solver: bisect`` bisects every chosen cell's t on its own moment (all cells at once; the
+        coupling between neighbouring cells is left to the next pass). ``newton``: chord Newton on
+        the joint system M(t) = targets, its Jacobian by forward differences over the faces each
+        cell moves (``_jacobian``, computed in the first pass and reused), minimum-displacement
+        least squares (neighbouring cells share faces, and soft weights couple their moments).
+        With ``compensation: constrained`` every cell that has vertices moves, and the system also
+        holds the canonical pose (volume 1, first-order moments 0, off-diagonal second-order
+        moments 0, the axial third-order moments at their values): the watermarked mesh then
+        normalises to the same pose (R6's "causality problem").
+        Returns the new positions and the chosen cells whose target needs |t| >= t_max.
+        """
+        k = len(chosen)
+        t_max = p["t_max"]
+        if p["solver"] == "newton":
+            constrained = p["compensation"] == "constrained"
+            moved = np.unique(cells.vertex_cell) if constrained else chosen
+            moments = self._mover(u, faces, cells, frame, moved, chosen, constrained)
+            m = moments(np.zeros(len(moved)))[0]
+            # the pose: volume 1, centre 0, off-diagonal second moments 0, third moments (their signs
+            # fix the axes; near 0 on a symmetric shape, e.g. the cow's left-right axis) kept
+            goal = np.r_[targets, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, m[-3:]] if constrained else targets
+            eps = 1e-4
+            n = len(moved)
+            jac = None if cache is None else cache.get(moved.tobytes())
+            if jac is None:  # a chord method: the Jacobian of the first pass serves the later ones
+                jac = self._jacobian(u, faces, cells, frame, moved, chosen, constrained, eps)
+                if cache is not None:
+                    cache[moved.tobytes()] = jac
+            # least displacement: the unknowns are scaled by the displacement of a unit factor,
+            # sqrt(sum_v (w_v r_v)^2) over the cell's vertices, so the minimum-norm solution is the
+            # one of least squared vertex motion
+            r2 = (u[:, 0] ** 2 + u[:, 1] ** 2) * cells.mask ** 2
+            slot_of = np.full(cells.n_cells, -1, dtype=np.int64)
+            slot_of[moved] = np.arange(n)
+            sv = slot_of[cells.vertex_cell]
+            energy = np.bincount(sv[sv >= 0], weights=r2[sv >= 0], minlength=n)
+            col = np.sqrt(np.maximum(energy, 1e-30))
+            t = np.zeros(n)
+            x = u
+            for _ in range(p["newton_steps"]):
+                step_t = np.linalg.lstsq(jac / col[None, :], goal - m, rcond=None)[0] / col
+                t = np.clip(t + step_t, -t_max, t_max)
+                m, x = moments(t)
+            slot = np.searchsorted(moved, chosen) if constrained else np.arange(k)
+            return x, np.abs(t[slot]) >= t_max
+        moments = self._mover(u, faces, cells, frame, chosen, chosen)
+        eps = 1e-3 * t_max
+        direction = np.sign(moments(np.full(k, eps))[0] - moments(np.full(k, -eps))[0])
+        direction[direction == 0] = 1.0
+        lo, hi = np.full(k, -t_max), np.full(k, t_max)
+        f_lo = direction * (moments(lo)[0] - targets)
+        f_hi = direction * (moments(hi)[0] - targets)
+        failed = ~((f_lo <= 0) & (f_hi >= 0))
+        for _ in range(p["bisection_steps"]):
+            mid = 0.5 * (lo + hi)
+            below = direction * (moments(mid)[0] - targets) < 0
+            lo = np.where(below, mid, lo)
+            hi = np.where(below, hi, mid)
+        t = 0.5 * (lo + hi)
+        t = np.where(failed, np.where(np.abs(f_lo) < np.abs(f_hi), -t_max, t_max), t)
+        return moments(t)[1], failed
+
+    def embed(self, mesh: Mesh, key: int, payload=None, **params):
+        p = self.validate(params)
+        n_boundary = int(mesh.boundary_vertices.sum())
+        if n_boundary:
+            raise ParameterError(
+                f"method {self.name} needs a closed mesh (volume moments): {mesh.name} has {n_boundary} "
+                f"boundary vertices; fill its holes first")
+        bits = payload_from_key(key, p["n_bits"]) if payload is None else check_payload(payload, p["n_bits"])
+        step = p["alpha"]
+        zone = (1.0 - p["alpha_scs"]) * step / 2.0 + ZONE_SLACK * step
+        faces = mesh.faces
+        v = mesh.vertices.copy()
+        f0, u0, cells0 = self._analyse(v, faces, p)
+        chosen = self.select(cells0, u0, faces, key, p, mesh.name)
+        offsets = None
+        if p["dither"] == "anchored":  # the original moments' place in the lattice, kept in the record
+            offsets = np.mod(cell_moments(u0, faces, cells0, f0.sign)[chosen], step)
+        dither = self.effective_dithers(key, p, offsets)
+        converged, passes = False, 0
+        failed = np.zeros(p["n_bits"], dtype=bool)
+        jacobians: dict = {}
+        for passes in range(1, p["max_passes"] + 2):
+            frame, u, cells = self._analyse(v, faces, p)
+            if p["candidates"] == "recompute":
+                chosen = self.select(cells, u, faces, key, p, mesh.name)
+            m = cell_moments(u, faces, cells, frame.sign)[chosen]
+            q = lattice_point(m, bits, dither, step)
+            off = np.abs(m - q) > zone
+            if not off.any():
+                converged = True
+                break
+            if passes > p["max_passes"]:
+                break
+            if p["solver"] == "newton":  # every chosen cell is an unknown: on-target ones keep their moment
+                targets = np.where(off, m + p["alpha_scs"] * (q - m), m)
+                new_u, bad = self._deform(u, faces, cells, frame, chosen, targets, p, jacobians)
+                failed |= bad
+            else:
+                targets = m + p["alpha_scs"] * (q - m)
+                new_u, bad = self._deform(u, faces, cells, frame, chosen[off], targets[off], p)
+                failed[np.flatnonzero(off)[bad]] = True
+            v = frame.to_world(new_u)
+        record = {
+            "method": self.name,
+            "version": RECORD_VERSION,
+            "params": p,
+            "key": int(key),
+            "payload": [int(b) for b in bits],
+            "cells": [int(c) for c in chosen],
+            "offsets": None if offsets is None else [float(o) for o in offsets],
+            "n_vertices": mesh.n_vertices,
+            # diagnostics only
+            "passes": passes,
+            "converged": bool(converged),
+            "failed_bits": [int(i) for i in np.flatnonzero(failed)],
+        }
+        return mesh.with_vertices(v), record
+
+    def extract(self, tested: Mesh, record: dict, original: Mesh | None = None) -> ExtractionResult:
+        if record.get("method") != self.name:
+            raise ParameterError(f"record of method {record.get('method')!r} given to {self.name}")
+        p = self.validate(record["params"])
+        key = int(record["key"])
+        embedded = check_payload(record["payload"], p["n_bits"])
+        extra = {"closed": not bool(tested.boundary_vertices.any())}
+        try:
+            frame, u, cells = self._analyse(tested.vertices, tested.faces, p)
+        except MeshError:
+            bits = np.zeros(p["n_bits"], dtype=np.int8)
+            extra["degenerate"] = True
+        else:
+            if p["candidates"] == "record":
+                chosen = np.asarray(record["cells"], dtype=np.int64)
+            else:
+                try:
+                    chosen = self.select(cells, u, tested.faces, key, p, tested.name)
+                except ParameterError:
+                    counts = self.face_counts(cells, u, tested.faces)
+                    order = key_rng(key, CELL_TAG).permutation(cells.n_cells)
+                    cand = order[counts[order] >= p["min_faces"]]
+                    chosen = np.r_[cand, np.setdiff1d(order, cand, assume_unique=True)][:p["n_bits"]]
+            m = cell_moments(u, tested.faces, cells, frame.sign)[chosen]
+            offsets = record.get("offsets")
+            if p["dither"] == "anchored" and (offsets is None or len(offsets) != p["n_bits"]):
+                raise ParameterError(f"method {self.name}: dither=anchored needs the record's {p['n_bits']} offsets")
+            bits = read_bits(m, self.effective_dithers(key, p, offsets), p["alpha"])
+        matches = int((bits == embedded).sum())
+        rho = correlation(2.0 * embedded - 1.0, 2.0 * bits - 1.0)
+        return ExtractionResult(
+            rho=rho, ber=1.0 - matches / p["n_bits"], detected=bool(rho > p["threshold"]),
+            n_watermarked=p["n_bits"], p_value=correlation_p_value(rho, p["n_bits"]),
+            bits=[int(b) for b in bits], extra=extra,
+        )
