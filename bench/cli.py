@@ -170,7 +170,10 @@ def cmd_extract(args) -> int:
     tested = load_mesh_as_given(args.tested)  # the tested file exactly as an attack or a tool left it
     original = load_mesh(args.original) if args.original else None
     res = method.extract(tested, record, original)
-    print(json.dumps(res.to_dict()))
+    answer = res.to_dict()
+    if res.bits is not None:  # the extracted payload, as a command-line tool answers it (docs/plugins.md)
+        answer["bits"] = "".join(str(int(b)) for b in res.bits)
+    print(json.dumps(answer))
     return 0
 
 

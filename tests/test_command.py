@@ -127,3 +127,17 @@ def test_sweep_with_the_awk_tool_next_to_average_normal(tmp_path):
         h1 = [r for r in by[label] if r["hypothesis"] == "h1"]
         assert len(h1) == 3 and all(r["status"] == "error" for r in h1), label
         assert all(r["error"].startswith(expected) for r in h1), (label, h1[0]["error"])
+
+
+def test_a_relative_program_path_is_relative_to_where_meshmark_runs(bunny, monkeypatch):
+    monkeypatch.chdir(ROOT)  # the tool itself runs in a temporary folder
+    rel = str(AWKMARK.relative_to(ROOT))
+    method = get_method("command")
+    wm, rec = method.embed(bunny, 8, **_params(embed=f"{rel} embed {{input}} {{output}} {{key}} {{payload}}",
+                                               extract=f"{rel} extract {{tested}} {{original}} {{key}} {{n_bits}}"))
+    assert method.extract(wm, rec, bunny).ber == 0.0
+
+
+def test_a_bare_off_in_yaml_gets_a_quoting_hint():
+    with pytest.raises(ParameterError, match="quote it"):
+        get_method("command").validate(_params(format=False))

@@ -112,3 +112,12 @@ def test_attack_set_refuses_a_model_not_in_the_config(roundtrip, tmp_path, capsy
     err = capsys.readouterr().err
     assert "'cow'" in err and "pymeshlab:cow" in err and "\n" == err[-1] and err.count("\n") == 1
     assert not (tmp_path / "s" / "index.csv").exists()
+
+
+def test_meshmark_extract_prints_the_bits_a_detections_csv_takes(roundtrip, capsys):
+    d, _, index, _ = roundtrip
+    dets = {r["id"]: r["bits"] for r in csv.DictReader((d / "detections.csv").open())}
+    for r in index[:3]:
+        capsys.readouterr()
+        assert main(["extract", str(d / "set" / r["path"]), "--record", str(d / "wm.json")]) == 0
+        assert json.loads(capsys.readouterr().out)["bits"] == dets[r["id"]]

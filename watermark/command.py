@@ -20,7 +20,8 @@ Placeholders (any other ``{...}`` is left as it is, so awk or sed programs keep 
 stego-key (decimal), ``{payload}`` the bits as a 0/1 string, ``{n_bits}``, ``{record}`` a file
 the tool may write at embedding and finds again at extraction (its bytes are kept in the
 harness's record), ``{result}`` where extract writes its answer, ``{workdir}`` the temporary
-folder (the tool's working directory).
+folder (the tool's working directory). A relative program path (``tools/my-tool``) is relative
+to the folder meshmark runs in; a bare name is looked up on ``PATH``.
 
 Extract's answer is a JSON object, written to ``{result}`` (or printed on stdout when the template
 has no ``{result}``): ``{"bits": "0110..."}`` for a multi-bit tool, or ``{"rho": r}`` (optionally
@@ -40,6 +41,7 @@ from __future__ import annotations
 import base64
 import json
 import math
+import os
 import re
 import shlex
 import subprocess
@@ -89,6 +91,8 @@ def _last_line(text: str) -> str:
 def run_tool(step: str, template: str, values: dict[str, str], workdir: Path, timeout_s: float) -> str:
     """Run one filled template in ``workdir``; return its stdout or raise :class:`ToolError`."""
     argv = fill_template(template, values)
+    if os.sep in argv[0] and not os.path.isabs(argv[0]):  # the tool runs in workdir: keep a relative
+        argv[0] = os.path.abspath(argv[0])  # program path relative to where meshmark runs
     try:
         proc = subprocess.run(argv, cwd=workdir, stdin=subprocess.DEVNULL, capture_output=True, text=True,
                               timeout=timeout_s, shell=False)

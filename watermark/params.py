@@ -54,7 +54,9 @@ class Param:
         if self.kind != "any":
             ok_types = _TYPES[self.kind]
             if isinstance(value, bool) and self.kind != "bool":
-                raise ParameterError(f"{label} must be {self.kind}, got a boolean")
+                hint = (" (YAML reads a bare on/off/yes/no as a boolean: quote it)"
+                        if self.kind == "str" else "")
+                raise ParameterError(f"{label} must be {self.kind}, got a boolean{hint}")
             if not isinstance(value, ok_types):
                 raise ParameterError(f"{label} must be {self.kind}, got {type(value).__name__} {value!r}")
         if self.kind == "float":

@@ -13,7 +13,7 @@ methods:
       extract: "examples/awk-method/awkmark extract {tested} {original} {key} {n_bits}"
       blind: false
       n_bits: 16
-      format: off
+      format: "off"       # quoted: YAML reads a bare off as false
 keys: 2
 attacks:
   - name: none
