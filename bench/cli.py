@@ -171,8 +171,8 @@ def cmd_extract(args) -> int:
     original = load_mesh(args.original) if args.original else None
     res = method.extract(tested, record, original)
     answer = res.to_dict()
-    if res.bits is not None:  # the extracted payload, as a command-line tool answers it (docs/plugins.md)
-        answer["bits"] = "".join(str(int(b)) for b in res.bits)
+    if args.bits and res.bits is not None:  # the extracted payload (it is the secret when the mark is intact:
+        answer["bits"] = "".join(str(int(b)) for b in res.bits)  # only on request), as a detections CSV takes it
     print(json.dumps(answer))
     return 0
 
@@ -296,6 +296,9 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("tested")
     x.add_argument("--record", required=True)
     x.add_argument("--original", help="original mesh (non-blind methods)")
+    x.add_argument("--bits", action="store_true",
+                   help="also print the extracted bits as a 0/1 string (they reveal the payload; for "
+                        "the offline protocol's detections)")
     x.set_defaults(func=cmd_extract)
 
     a = sub.add_parser("attack", parents=[plugin], help="apply one attack to a mesh")

@@ -352,7 +352,7 @@ def test_save_mesh_failure_keeps_the_old_file(suffix, tmp_path, monkeypatch):
             fh.write(data[: len(data) // 2])
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(mesh_mod, "_write_text_mesh", half_text)
+    monkeypatch.setattr(mesh_mod, "write_text_mesh", half_text)  # as watermark.mesh calls it
     monkeypatch.setattr(Path, "write_bytes", half_bytes)
     moved = old.with_vertices(old.vertices * 2)
     with pytest.raises(OSError, match="No space left on device"):

@@ -119,5 +119,7 @@ def test_meshmark_extract_prints_the_bits_a_detections_csv_takes(roundtrip, caps
     dets = {r["id"]: r["bits"] for r in csv.DictReader((d / "detections.csv").open())}
     for r in index[:3]:
         capsys.readouterr()
-        assert main(["extract", str(d / "set" / r["path"]), "--record", str(d / "wm.json")]) == 0
+        assert main(["extract", str(d / "set" / r["path"]), "--record", str(d / "wm.json"), "--bits"]) == 0
         assert json.loads(capsys.readouterr().out)["bits"] == dets[r["id"]]
+    assert main(["extract", str(d / "set" / index[0]["path"]), "--record", str(d / "wm.json")]) == 0
+    assert "bits" not in json.loads(capsys.readouterr().out)  # the payload is not printed unasked

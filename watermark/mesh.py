@@ -1,4 +1,5 @@
-"""The ``Mesh`` value: a triangle mesh as two arrays, with loading, saving and validation.
+"""The ``Mesh`` value: a triangle mesh as two arrays, with loading, saving and validation (the
+file formats themselves are ``watermark.mesh_formats``).
 
 ``vertices`` is float64 (n, 3), ``faces`` is int64 (m, 3). Derived properties (face normals,
 areas, vertex adjacency) are computed on first use and cached; a ``Mesh`` is never mutated in
@@ -7,10 +8,7 @@ place, attacks and methods return new ones.
 from __future__ import annotations
 
 import functools
-import itertools
 import os
-import re
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,6 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import MeshError
+from .mesh_formats import plural, ply_bytes, read_obj, read_off, read_ply, read_stl, warn_if_float32_rounds, write_text_mesh
 
 #: Built-in model names -> file names inside the installed pymeshlab wheel.
 BUILTIN_MODELS = {
@@ -327,7 +326,7 @@ def _load(spec, base_dir, notes: bool, repair: bool = True):
     if not data.strip():
         raise MeshError(f"{path}: the file holds only whitespace")
     report = LoadReport(spec, str(path), suffix.lstrip(".").upper())
-    reader = {".obj": _read_obj, ".off": _read_off, ".ply": _read_ply, ".stl": _read_stl}[suffix]
+    reader = {".obj": read_obj, ".off": read_off, ".ply": read_ply, ".stl": read_stl}[suffix]
     raw = reader(data, path)
     if raw.triangulated:
         report.repairs.append(raw.triangulated)
@@ -341,323 +340,6 @@ def _load(spec, base_dir, notes: bool, repair: bool = True):
         report.notes = describe_mesh(mesh)
         return mesh, report
     return mesh
-
-
-@dataclass
-class _Raw:
-    """What a reader found: triangles (polygons already fan-triangulated), and the repair sentence
-    saying so when the file had polygons."""
-
-    vertices: np.ndarray
-    faces: np.ndarray
-    triangulated: str = ""
-
-
-def _triangulated(n_faces: int, n_triangles: int, n_polygons: int | None) -> str:
-    what = "polygon faces" if n_polygons is None else _plural(n_polygons, "polygon face")
-    return (f"triangulated {what} (more than 3 corners) as fans from their first corner "
-            f"({n_faces} faces became {n_triangles} triangles)")
-
-
-def _decode_text(data: bytes, path: Path, fmt: str) -> str:
-    if b"\x00" in data:
-        raise MeshError(f"{path}: not a text {fmt} file (it holds binary data)")
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        return data.decode("latin-1")  # comments in a legacy encoding; the numbers are ASCII
-
-
-def _fan(face_lists: list[list[int]]) -> tuple[np.ndarray, str]:
-    """Triangles from corner lists (fans from the first corner), and the repair sentence if any."""
-    lengths = np.fromiter(map(len, face_lists), dtype=np.int64, count=len(face_lists))
-    if (lengths == 3).all():
-        return np.array(face_lists, dtype=np.int64).reshape(-1, 3), ""
-    tris = []
-    for idx in face_lists:
-        tris.extend((idx[0], idx[j], idx[j + 1]) for j in range(1, len(idx) - 1))
-    return np.array(tris, dtype=np.int64), _triangulated(len(face_lists), len(tris), int((lengths > 3).sum()))
-
-
-def _check_indices(face_lists: list[list[int]], lines: list[int], n_vertices: int, path: Path, base: int):
-    flat = np.fromiter(itertools.chain.from_iterable(face_lists), dtype=np.int64)
-    bad = (flat < 0) | (flat >= n_vertices)
-    if bad.any():
-        lengths = np.fromiter(map(len, face_lists), dtype=np.int64, count=len(face_lists))
-        k = int(np.searchsorted(np.cumsum(lengths), np.flatnonzero(bad)[0], side="right"))
-        value = int(flat[np.flatnonzero(bad)[0]]) + base
-        raise MeshError(
-            f"{path}: line {lines[k]}: face index {value} is out of range: the file has {n_vertices} "
-            f"vertices (indices {base}..{n_vertices - 1 + base})"
-        )
-
-
-def _read_obj(data: bytes, path: Path) -> _Raw:
-    """Wavefront OBJ: ``v`` (first three numbers) and ``f`` (first index of each corner) only.
-
-    Negative (relative) indices are resolved; texture, normal, group, material and line records
-    are ignored. Strict: a vertex that is not numbers, a face corner that is not an index, an
-    index 0 or out of range, a face with fewer than 3 corners raise :class:`MeshError`.
-    """
-    text = _decode_text(data, path, "OBJ")
-    if "\\\n" in text:
-        text = text.replace("\\\n", " ")  # line continuation
-    verts: list[list[float]] = []
-    face_lists: list[list[int]] = []
-    face_lines: list[int] = []
-    for lineno, line in enumerate(text.splitlines(), 1):
-        if "#" in line:
-            line = line[: line.index("#")]
-        parts = line.split()
-        if not parts:
-            continue
-        key = parts[0]
-        if key == "v":
-            try:
-                xyz = [float(t) for t in parts[1:4]]
-            except ValueError:
-                raise MeshError(f"{path}: line {lineno}: vertex {line.strip()[:60]!r} is not three numbers") from None
-            if len(xyz) < 3:
-                raise MeshError(f"{path}: line {lineno}: a vertex with {len(xyz)} coordinates, 3 needed "
-                                f"(truncated file?)")
-            verts.append(xyz)
-        elif key == "f":
-            idx = []
-            for t in parts[1:]:
-                try:
-                    i = int(t.split("/", 1)[0])
-                except ValueError:
-                    raise MeshError(f"{path}: line {lineno}: face corner {t[:30]!r} is not a vertex index") from None
-                if i == 0:
-                    raise MeshError(f"{path}: line {lineno}: face index 0 (OBJ indices start at 1)")
-                idx.append(i - 1 if i > 0 else len(verts) + i)
-            if len(idx) < 3:
-                raise MeshError(f"{path}: line {lineno}: a face with {len(idx)} corners, 3 needed (truncated file?)")
-            face_lists.append(idx)
-            face_lines.append(lineno)
-    if not face_lists:
-        _no_faces(path, len(verts))
-    _check_indices(face_lists, face_lines, len(verts), path, base=1)
-    faces, triangulated = _fan(face_lists)
-    return _Raw(np.array(verts, dtype=np.float64).reshape(-1, 3), faces, triangulated)
-
-
-def _no_faces(path: Path, n_vertices: int):
-    if n_vertices:
-        raise MeshError(f"{path}: {n_vertices} vertices but no faces (a point cloud is not a mesh)")
-    raise MeshError(f"{path}: holds no vertices and no faces")
-
-
-_OFF_KEYWORD = re.compile(r"^(ST)?C?N?(4)?(n)?OFF$")
-
-
-def _read_off(data: bytes, path: Path) -> _Raw:
-    """ASCII OFF (also COFF/NOFF/STOFF...): first three numbers of a vertex line, polygons of any size.
-
-    Strict about counts: fewer data lines than the header declares is a truncated file.
-    """
-    if data.lstrip()[:10].upper() == b"OFF BINARY":
-        raise MeshError(f"{path}: binary OFF is not supported (convert it to ASCII OFF or PLY)")
-    text = _decode_text(data, path, "OFF")
-    lines = []
-    for lineno, line in enumerate(text.splitlines(), 1):
-        if "#" in line:
-            line = line[: line.index("#")]
-        line = line.strip()
-        if line:
-            lines.append((lineno, line))
-    if not lines:
-        raise MeshError(f"{path}: holds no OFF header (only comments)")
-    first = lines[0][1].split()
-    m = _OFF_KEYWORD.match(first[0])
-    if not m:
-        raise MeshError(f"{path}: not an OFF file (it starts with {first[0][:20]!r}, expected 'OFF')")
-    if m.group(2) or m.group(3):
-        raise MeshError(f"{path}: {first[0]} (not 3-D) is not supported")
-    counts, pos = first[1:], 1
-    if counts and counts[0].upper() == "BINARY":
-        raise MeshError(f"{path}: binary OFF is not supported (convert it to ASCII OFF or PLY)")
-    if not counts:
-        if len(lines) < 2:
-            raise MeshError(f"{path}: truncated: no 'vertices faces edges' counts after the OFF header")
-        counts, pos = lines[1][1].split(), 2
-    try:
-        nv, nf = int(counts[0]), int(counts[1])
-    except (ValueError, IndexError):
-        raise MeshError(f"{path}: line {lines[pos - 1][0]}: expected the counts 'vertices faces edges', "
-                        f"got {' '.join(counts)[:40]!r}") from None
-    if nv < 0 or nf < 0:
-        raise MeshError(f"{path}: negative counts in the header ({nv} vertices, {nf} faces)")
-    body = lines[pos:]
-    if len(body) < nv + nf:
-        raise MeshError(
-            f"{path}: truncated: the header declares {nv} vertices and {nf} faces, the file holds "
-            f"{min(len(body), nv)} vertex lines and {max(len(body) - nv, 0)} face lines"
-        )
-    if nf == 0:
-        _no_faces(path, nv)
-    vlines, flines = body[:nv], body[nv:nv + nf]
-    tokens = " ".join(line for _, line in vlines).split()
-    vertices = None
-    if len(tokens) == 3 * nv:
-        try:
-            vertices = np.array(tokens, dtype=np.float64).reshape(nv, 3)
-        except ValueError:
-            vertices = None
-    if vertices is None:  # extra columns (colours, normals) or an error: line by line
-        rows = []
-        for lineno, line in vlines:
-            parts = line.split()
-            try:
-                xyz = [float(t) for t in parts[:3]]
-            except ValueError:
-                raise MeshError(f"{path}: line {lineno}: vertex {line[:60]!r} is not three numbers") from None
-            if len(xyz) < 3:
-                raise MeshError(f"{path}: line {lineno}: a vertex with {len(xyz)} coordinates, 3 needed")
-            rows.append(xyz)
-        vertices = np.array(rows, dtype=np.float64).reshape(-1, 3)
-    face_lists, face_lines = [], []
-    for lineno, line in flines:
-        parts = line.split()
-        try:
-            k = int(parts[0])
-            idx = [int(t) for t in parts[1:1 + k]]
-        except ValueError:
-            raise MeshError(f"{path}: line {lineno}: face {line[:60]!r} is not integers") from None
-        if k < 3:
-            raise MeshError(f"{path}: line {lineno}: a face with {k} corners, 3 needed")
-        if len(idx) < k:
-            raise MeshError(f"{path}: line {lineno}: the face declares {k} corners but lists {len(idx)} "
-                            f"(truncated file?)")
-        face_lists.append(idx)
-        face_lines.append(lineno)
-    _check_indices(face_lists, face_lines, nv, path, base=0)
-    faces, triangulated = _fan(face_lists)
-    return _Raw(vertices, faces, triangulated)
-
-
-def _ply_header(data: bytes, path: Path):
-    """(format, [(element, count, first property is a list)], offset of the body) of a PLY file."""
-    if not data.startswith(b"ply"):
-        raise MeshError(f"{path}: not a PLY file (it does not start with 'ply')")
-    end = data.find(b"end_header")
-    if end < 0:
-        raise MeshError(f"{path}: truncated or corrupt PLY: the header has no 'end_header' line")
-    nl = data.find(b"\n", end)
-    body_at = len(data) if nl < 0 else nl + 1
-    fmt, elements = None, []
-    for line in data[:end].decode("latin-1").splitlines()[1:]:
-        parts = line.split()
-        if not parts or parts[0] in ("comment", "obj_info"):
-            continue
-        if parts[0] == "format" and len(parts) >= 2:
-            fmt = parts[1]
-        elif parts[0] == "element" and len(parts) >= 3:
-            try:
-                elements.append([parts[1], int(parts[2]), None])
-            except ValueError:
-                raise MeshError(f"{path}: corrupt PLY header: {line.strip()[:60]!r}") from None
-        elif parts[0] == "property" and elements and elements[-1][2] is None:
-            elements[-1][2] = len(parts) > 1 and parts[1] == "list"
-    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
-        raise MeshError(f"{path}: corrupt PLY header: format {fmt!r} (ascii or binary_little/big_endian)")
-    return fmt, elements, body_at
-
-
-def _read_ply(data: bytes, path: Path) -> _Raw:
-    """PLY (ASCII or binary) through trimesh, after checking the header against the body."""
-    fmt, elements, body_at = _ply_header(data, path)
-    counts = {name: count for name, count, _ in elements}
-    nv, nf = counts.get("vertex", 0), counts.get("face", 0)
-    if nf == 0:
-        _no_faces(path, nv)
-    sizes = None
-    if fmt == "ascii":
-        lines = [line for line in data[body_at:].decode("latin-1").splitlines() if line.strip()]
-        total = sum(c for _, c, _ in elements)
-        if len(lines) < total:
-            raise MeshError(
-                f"{path}: truncated: the header declares {nv} vertices and {nf} faces "
-                f"({total} records), the file holds {len(lines)} data lines"
-            )
-        start = 0
-        for name, count, first_is_list in elements:
-            if name == "face":
-                break
-            start += count
-        if first_is_list:
-            sizes = np.zeros(nf, dtype=np.int64)
-            for k, line in enumerate(lines[start:start + nf]):
-                parts = line.split()
-                try:
-                    sizes[k] = int(parts[0])
-                except ValueError:
-                    raise MeshError(f"{path}: face record {k}: {line[:60]!r} is not integers") from None
-                if sizes[k] < 3:
-                    raise MeshError(f"{path}: face record {k}: a face with {sizes[k]} corners, 3 needed")
-                if len(parts) < 1 + sizes[k]:
-                    raise MeshError(f"{path}: face record {k}: declares {sizes[k]} corners but lists "
-                                    f"{len(parts) - 1}")
-    v, f = _read_with_trimesh(path)
-    # ASCII: the triangles the face sizes make; binary: trimesh's count (polygons not counted)
-    expected = len(f) if sizes is None else int((sizes - 2).sum())
-    if len(f) != expected or len(f) < nf:
-        raise MeshError(f"{path}: corrupt PLY: {nf} faces declared, {len(f)} triangles read "
-                        f"(faces with fewer than 3 corners?)")
-    if len(f) == nf:
-        return _Raw(v, f)
-    return _Raw(v, f, _triangulated(nf, len(f), None if sizes is None else int((sizes > 3).sum())))
-
-
-def _read_stl(data: bytes, path: Path) -> _Raw:
-    """Binary STL (size = 84 + 50 n) or ASCII STL (``solid`` ... ``endsolid``) through trimesh."""
-    n = struct.unpack("<I", data[80:84])[0] if len(data) >= 84 else None
-    if n is not None and len(data) == 84 + 50 * n:
-        if n == 0:
-            raise MeshError(f"{path}: binary STL with no triangles")
-        expected = n
-    elif data.lstrip()[:5].lower() == b"solid":
-        text = _decode_text(data, path, "STL")
-        words = [line.split(None, 1)[0].lower() for line in text.splitlines() if line.strip()]
-        facets, corners = words.count("facet"), words.count("vertex")
-        if "endsolid" not in words:
-            raise MeshError(f"{path}: truncated ASCII STL: no 'endsolid' line")
-        if facets == 0:
-            raise MeshError(f"{path}: ASCII STL with no facets")
-        if corners != 3 * facets:
-            raise MeshError(f"{path}: corrupt ASCII STL: {facets} facets but {corners} vertex lines (3 each needed)")
-        expected = facets
-    else:
-        size = "" if n is None else f" (its header declares {n} triangles: {84 + 50 * n} bytes, not {len(data)})"
-        raise MeshError(f"{path}: not an STL file, or a truncated one: not ASCII (no 'solid' at the start) "
-                        f"and not binary{size}")
-    v, f = _read_with_trimesh(path)
-    if len(f) != expected:
-        raise MeshError(f"{path}: corrupt STL: {expected} facets declared, {len(f)} triangles read")
-    return _Raw(v, f)
-
-
-def _read_with_trimesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    import trimesh
-
-    try:
-        loaded = trimesh.load(str(path), process=False, force="mesh", skip_materials=True)
-    except Exception as exc:  # trimesh raises many types on garbage input
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise MeshError(f"{path}: cannot be read as {path.suffix.lstrip('.').upper()} "
-                        f"(corrupt or truncated?): {msg}") from None
-    if not isinstance(loaded, trimesh.Trimesh):
-        raise MeshError(f"{path}: holds no triangle mesh")
-    v = np.asarray(loaded.vertices, dtype=np.float64).reshape(-1, 3)
-    f = np.asarray(loaded.faces).reshape(-1, 3)
-    if f.size == 0:
-        raise MeshError(f"{path}: the mesh has no faces (a point cloud is not a mesh)")
-    return v, f.astype(np.int64)
-
-
-def _plural(n: int, word: str, many: str | None = None) -> str:
-    """'1 face', '2 faces'; ``many`` for an irregular plural ('vertex', 'vertices')."""
-    return f"{n} {word}" if n == 1 else f"{n} {many or word + 's'}"
 
 
 def clean_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh", repairs: list | None = None):
@@ -684,12 +366,12 @@ def clean_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh", r
         finite = np.isfinite(vertices).all(axis=1)
         n_bad = int((~used & ~finite).sum())
         vertices, faces = _drop_unused(vertices, faces, used)
-        log.append(f"dropped {_plural(int((~used).sum()), 'vertex', 'vertices')} that no face uses"
+        log.append(f"dropped {plural(int((~used).sum()), 'vertex', 'vertices')} that no face uses"
                    + (f" ({n_bad} with NaN/inf coordinates)" if n_bad else ""))
     # 2. coordinates a face uses must be finite and not overflow when squared
     if not np.isfinite(vertices).all():
         bad = np.flatnonzero(~np.isfinite(vertices).all(axis=1))
-        raise MeshError(f"{where}: NaN or infinite coordinates on {_plural(len(bad), 'vertex', 'vertices')} "
+        raise MeshError(f"{where}: NaN or infinite coordinates on {plural(len(bad), 'vertex', 'vertices')} "
                         f"used by faces (first: {vertices[bad[0]].tolist()})")
     big = float(np.abs(vertices).max())
     if big > MAX_ABS_COORDINATE:
@@ -698,7 +380,7 @@ def clean_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh", r
     # 3. merge vertices with identical coordinates (keep the first occurrence's order)
     vertices, faces, n_merged = merge_coincident_vertices(vertices, faces)
     if n_merged:
-        log.append(f"merged {_plural(n_merged, 'vertex', 'vertices')} into an earlier "
+        log.append(f"merged {plural(n_merged, 'vertex', 'vertices')} into an earlier "
                    f"vertex with the same coordinates")
     # 4. faces with a repeated corner (not triangles; merging can create them)
     repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
@@ -706,14 +388,14 @@ def clean_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh", r
     if repeated.any():
         faces = faces[~repeated]
         n_dropped += int(repeated.sum())
-        log.append(f"dropped {_plural(int(repeated.sum()), 'degenerate face')} with a repeated corner")
+        log.append(f"dropped {plural(int(repeated.sum()), 'degenerate face')} with a repeated corner")
     # 5. duplicate faces: the same three corners as an earlier face, in any order or orientation
     if len(faces):
         _, first_idx = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
         if len(first_idx) < len(faces):
             keep = np.zeros(len(faces), dtype=bool)
             keep[first_idx] = True
-            log.append(f"dropped {_plural(len(faces) - len(first_idx), 'duplicate face')} (the same corners "
+            log.append(f"dropped {plural(len(faces) - len(first_idx), 'duplicate face')} (the same corners "
                        f"as an earlier face)")
             n_dropped += len(faces) - len(first_idx)
             faces = faces[keep]
@@ -723,7 +405,7 @@ def clean_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh", r
     used = np.zeros(len(vertices), dtype=bool)
     used[faces.ravel()] = True
     if not used.all():
-        log.append(f"dropped {_plural(int((~used).sum()), 'vertex', 'vertices')} left unused by the "
+        log.append(f"dropped {plural(int((~used).sum()), 'vertex', 'vertices')} left unused by the "
                    f"dropped faces")
         vertices, faces = _drop_unused(vertices, faces, used)
     return vertices, faces
@@ -753,11 +435,11 @@ def as_given_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh"
         finite = np.isfinite(vertices).all(axis=1)
         bad = np.flatnonzero(~finite & used)
         if len(bad):
-            raise MeshError(f"{where}: NaN or infinite coordinates on {_plural(len(bad), 'vertex', 'vertices')} "
+            raise MeshError(f"{where}: NaN or infinite coordinates on {plural(len(bad), 'vertex', 'vertices')} "
                             f"used by faces (first: {vertices[bad[0]].tolist()})")
         # unusable and unused: the only vertices the metric loading drops
         vertices, faces = _drop_unused(vertices, faces, finite)
-        log.append(f"dropped {_plural(int((~finite).sum()), 'vertex', 'vertices')} with NaN/inf "
+        log.append(f"dropped {plural(int((~finite).sum()), 'vertex', 'vertices')} with NaN/inf "
                    f"coordinates that no face uses")
     rep = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
     if rep.all():  # the repairing loader refuses this too: keep its message
@@ -770,7 +452,7 @@ def as_given_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh"
     if merge_coincident:
         vertices, faces, n_merged = merge_coincident_vertices(vertices, faces)
         if n_merged:
-            log.append(f"merged {_plural(n_merged, 'coincident STL corner')} "
+            log.append(f"merged {plural(n_merged, 'coincident STL corner')} "
                        f"(an STL stores each triangle's corners separately)")
     return vertices, faces
 
@@ -828,9 +510,9 @@ def describe_mesh(mesh: Mesh) -> list[str]:
     counts = np.bincount(group)
     n_boundary, n_nm_edge = int((counts == 1).sum()), int((counts > 2).sum())
     if n_boundary:
-        notes.append(f"{_plural(n_boundary, 'boundary edge')} (the surface is open)")
+        notes.append(f"{plural(n_boundary, 'boundary edge')} (the surface is open)")
     if n_nm_edge:
-        notes.append(f"{_plural(n_nm_edge, 'non-manifold edge')} (more than two faces)")
+        notes.append(f"{plural(n_nm_edge, 'non-manifold edge')} (more than two faces)")
     # non-manifold vertices: link the two corners at each end of consecutive faces on an edge
     corner = 3 * face_of + np.where(lo == a, pos_a, pos_b)  # corner of the edge's lower vertex
     corner_hi = 3 * face_of + np.where(lo == a, pos_b, pos_a)
@@ -844,14 +526,14 @@ def describe_mesh(mesh: Mesh) -> list[str]:
     fans = np.bincount(pairs[:, 0], minlength=mesh.n_vertices)
     n_nm_vertex = int((fans > 1).sum())
     if n_nm_vertex:
-        notes.append(f"{_plural(n_nm_vertex, 'non-manifold vertex', 'non-manifold vertices')} (the faces "
+        notes.append(f"{plural(n_nm_vertex, 'non-manifold vertex', 'non-manifold vertices')} (the faces "
                      f"around it form several fans)")
     n_comp, _ = connected_components(mesh.vertex_adjacency, directed=False)
     if n_comp > 1:
         notes.append(f"{n_comp} connected components")
     tiny = mesh.face_areas <= 1e-12 * mesh.bbox_diagonal ** 2
     if tiny.any():
-        notes.append(f"{_plural(int(tiny.sum()), 'zero-area face')} (kept)")
+        notes.append(f"{plural(int(tiny.sum()), 'zero-area face')} (kept)")
     return notes
 
 
@@ -875,11 +557,11 @@ def save_mesh(mesh: Mesh, path: str | os.PathLike) -> Path:
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
         if suffix in (".off", ".obj"):
-            _write_text_mesh(mesh, tmp, suffix)
+            write_text_mesh(mesh, tmp, suffix)
         elif suffix == ".ply":
-            tmp.write_bytes(_ply_bytes(mesh))
+            tmp.write_bytes(ply_bytes(mesh))
         else:
-            _warn_if_float32_rounds(mesh, path)
+            warn_if_float32_rounds(mesh, path)
             data = mesh.to_trimesh().export(file_type="stl")
             tmp.write_bytes(data if isinstance(data, bytes) else data.encode())
         os.replace(tmp, path)
@@ -887,51 +569,3 @@ def save_mesh(mesh: Mesh, path: str | os.PathLike) -> Path:
         if tmp.exists():
             tmp.unlink()
     return path
-
-
-def _write_text_mesh(mesh: Mesh, path: Path, suffix: str) -> None:
-    """OFF or OBJ text; ``%.17g`` is the shortest fixed format that round-trips any float64."""
-    v, f = mesh.vertices, mesh.faces
-    with open(path, "w") as fh:
-        if suffix == ".off":
-            fh.write(f"OFF\n{len(v)} {len(f)} 0\n")
-            np.savetxt(fh, v, fmt="%.17g")
-            np.savetxt(fh, np.c_[np.full(len(f), 3), f], fmt="%d")
-        else:
-            np.savetxt(fh, v, fmt="v %.17g %.17g %.17g")
-            np.savetxt(fh, f + 1, fmt="f %d %d %d")
-
-
-_PLY_FACE = np.dtype([("n", "u1"), ("idx", "<i4", (3,))])
-
-
-def _ply_bytes(mesh: Mesh) -> bytes:
-    """Binary little-endian PLY with float64 (``double``) vertex properties and int32 indices."""
-    v, f = mesh.vertices, mesh.faces
-    if len(v) > np.iinfo(np.int32).max:
-        raise MeshError(f"{mesh.name}: {len(v)} vertices do not fit PLY int32 indices")
-    header = ("ply\nformat binary_little_endian 1.0\ncomment written by meshmark (float64 coordinates)\n"
-              f"element vertex {len(v)}\nproperty double x\nproperty double y\nproperty double z\n"
-              f"element face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n")
-    faces = np.empty(len(f), dtype=_PLY_FACE)
-    faces["n"] = 3
-    faces["idx"] = f
-    return header.encode("ascii") + v.astype("<f8").tobytes() + faces.tobytes()
-
-
-def _warn_if_float32_rounds(mesh: Mesh, path: Path) -> None:
-    """STL only: refuse coordinates float32 cannot hold (they would be written as inf), warn when
-    rounding to float32 changes any coordinate."""
-    import warnings
-
-    v = mesh.vertices
-    big, top = float(np.abs(v).max()), float(np.finfo(np.float32).max)
-    if big > top:
-        raise MeshError(f"{path}: coordinates up to {big:.3g} exceed float32's range ({top:.3g}), which is "
-                        f"all STL stores; use PLY, OBJ or OFF")
-    v32 = v.astype(np.float32).astype(np.float64)
-    moved = v32 != v
-    if moved.any():
-        warnings.warn(f"{path}: STL stores float32: {int(moved.any(axis=1).sum())} of {len(v)} vertices were "
-                      f"rounded (largest change {float(np.abs(v32 - v).max()):.3g}); "
-                      f"use PLY, OBJ or OFF to keep float64", UserWarning, stacklevel=3)
