@@ -198,6 +198,17 @@ def _check_shapes(vertices: np.ndarray, faces: np.ndarray, where: str) -> None:
         raise MeshError(f"{where}: faces must be triangles, shape (m, 3), got {faces.shape}")
 
 
+def _checked_arrays(vertices, faces, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """float64 vertices and int64 faces of the right shapes, at least one face, every index in range."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    _check_shapes(vertices, faces, where)
+    if len(faces) == 0:
+        raise MeshError(f"{where}: the mesh has no faces (a point cloud is not a mesh)")
+    _check_index_range(faces, len(vertices), where)
+    return vertices, faces
+
+
 def _check_index_range(faces: np.ndarray, n_vertices: int, where: str) -> None:
     if faces.min() < 0 or faces.max() >= n_vertices:
         raise MeshError(f"{where}: face index out of range (min {faces.min()}, max {faces.max()}, "
@@ -353,12 +364,7 @@ def clean_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh", r
     coordinates on a used vertex, or nothing left after the repairs.
     """
     log = repairs if repairs is not None else []
-    vertices = np.asarray(vertices, dtype=np.float64)
-    faces = np.asarray(faces, dtype=np.int64)
-    _check_shapes(vertices, faces, where)
-    if len(faces) == 0:
-        raise MeshError(f"{where}: the mesh has no faces (a point cloud is not a mesh)")
-    _check_index_range(faces, len(vertices), where)
+    vertices, faces = _checked_arrays(vertices, faces, where)
     # 1. vertices no face uses (whatever their coordinates)
     used = np.zeros(len(vertices), dtype=bool)
     used[faces.ravel()] = True
@@ -423,12 +429,7 @@ def as_given_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh"
     that all have a repeated corner (no surface).
     """
     log = repairs if repairs is not None else []
-    vertices = np.asarray(vertices, dtype=np.float64)
-    faces = np.asarray(faces, dtype=np.int64)
-    _check_shapes(vertices, faces, where)
-    if len(faces) == 0:
-        raise MeshError(f"{where}: the mesh has no faces (a point cloud is not a mesh)")
-    _check_index_range(faces, len(vertices), where)
+    vertices, faces = _checked_arrays(vertices, faces, where)
     if not np.isfinite(vertices).all():
         used = np.zeros(len(vertices), dtype=bool)
         used[faces.ravel()] = True
