@@ -32,7 +32,6 @@ from watermark.plugins import PluginSource, ensure_plugins
 from . import metrics as metric_lib
 from .config import (SweepConfig, config_plugins, derive_keys, derive_seed, derive_wrong_keys, stable_json,
                      validated_grids)
-from .results import COLUMNS, TIMING_COLUMNS  # noqa: F401  (re-exported: the columns live where the CSV is written)
 
 H1, H0_UNWATERMARKED, H0_WRONG_KEY = "h1", "h0_unwatermarked", "h0_wrong_key"
 
@@ -77,7 +76,6 @@ class Plan:
     groups: list[Group]
     cells_by_model: dict[str, list[Cell]]  # the same attack cells for every group of a model
     models: dict[str, dict] = field(default_factory=dict)  # per model: path, size, sha256, load report
-    plugins: tuple[PluginSource, ...] = ()  # the config's plugins (already imported here)
 
     @property
     def n_cells(self) -> int:
@@ -89,14 +87,14 @@ class Plan:
         return sum(len(self.cells_by_model[g.model]) * len(g.row_specs()) for g in self.groups)
 
 
-def make_plan(cfg: SweepConfig, config_path: Path, plugins: tuple[PluginSource, ...] | None = None) -> Plan:
+def make_plan(cfg: SweepConfig, config_path: Path) -> Plan:
     """Validate every name and level, resolve models, and lay out groups and cells.
 
-    ``plugins``: the config's ``plugins:`` resolved (``bench.config.load_config`` imports them
-    before validating); default: resolved here from ``cfg.plugins``, relative to the config."""
+    The config's ``plugins:`` are resolved relative to it and imported here (idempotent:
+    ``bench.config.load_config`` imported them before validating); every group carries them to
+    its worker."""
     base = config_path.parent
-    if plugins is None:
-        plugins = config_plugins(cfg, config_path)
+    plugins = config_plugins(cfg, config_path)
     if not cfg.methods:
         raise ConfigError(f"{config_path}: methods: a sweep needs at least one method")
     method_points, attack_points = validated_grids(cfg, config_path)
@@ -118,7 +116,7 @@ def make_plan(cfg: SweepConfig, config_path: Path, plugins: tuple[PluginSource, 
                 groups.append(Group(len(groups), model, path, mname, label or mname, params, key,
                                     derive_wrong_keys(cfg, key), cfg.null_runs.unwatermarked,
                                     cfg.null_runs.attack_metrics, calib, plugins))
-    return Plan(groups, cells_by_model, model_reports, plugins)
+    return Plan(groups, cells_by_model, model_reports)
 
 
 def model_cells(cfg: SweepConfig, model: str, attack_points: list[tuple[str, dict]]) -> list[Cell]:

@@ -18,6 +18,19 @@ SIMILARITIES = [
 ]
 
 
+def read_tsv_rows(*paths) -> list[dict]:
+    """The rows of every tab-separated table of ``paths`` that exists (``../shared/reference``:
+    ``values.tsv`` and ``hard.tsv``, read together since ``../shared`` is read-only)."""
+    import csv
+
+    rows = []
+    for path in paths:
+        if Path(path).is_file():
+            with open(path, newline="") as fh:
+                rows += list(csv.DictReader(fh, delimiter="\t"))
+    return rows
+
+
 def shared_path(*parts) -> Path:
     """A file under ../shared, or skip the test with the reason."""
     p = SHARED.joinpath(*parts)

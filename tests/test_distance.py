@@ -1,7 +1,6 @@
 """MRMS and Hausdorff distance (bench.metrics.distance), checked against vcglib Metro."""
 from __future__ import annotations
 
-import csv
 import functools
 import json
 import math
@@ -11,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import read_tsv_rows
 
 from bench.metrics.distance import metro_sample_points, surface_distance
 from watermark.mesh import Mesh, load_mesh, load_mesh_as_given, load_mesh_with_report
@@ -24,12 +24,7 @@ COW = SHARED / "models" / "cow_classic_viewpoint_2904v_5804f_mepp2.off"
 
 
 def _metro_rows() -> list[dict]:
-    rows = []
-    for path in (METRO_TSV, METRO_HARD_TSV):
-        if path.is_file():
-            with open(path, newline="") as fh:
-                rows += list(csv.DictReader(fh, delimiter="\t"))
-    return rows
+    return read_tsv_rows(METRO_TSV, METRO_HARD_TSV)
 
 
 METRO_ROWS = _metro_rows()

@@ -1,11 +1,11 @@
 """MSDM2 (bench.metrics.msdm2) against MEPP2's reference values, and its basic properties."""
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import read_tsv_rows
 
 from bench.metrics.msdm2 import msdm2, msdm2_directed
 
@@ -22,12 +22,7 @@ needs_shared = pytest.mark.skipif(
 def _ref_rows():
     if not REF_TABLE.is_file():  # one placeholder, skipped by needs_shared with its reason
         return [pytest.param(None, id="no-reference-data")]
-    rows = []
-    for path in (REF_TABLE, REF_HARD):
-        if path.is_file():
-            with open(path, newline="") as fh:
-                rows += list(csv.DictReader(fh, delimiter="\t"))
-    return rows
+    return read_tsv_rows(REF_TABLE, REF_HARD)
 
 
 def _load(path):

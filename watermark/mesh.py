@@ -209,6 +209,18 @@ def _checked_arrays(vertices, faces, where: str) -> tuple[np.ndarray, np.ndarray
     return vertices, faces
 
 
+def _check_magnitude(vertices: np.ndarray, where: str) -> None:
+    big = float(np.abs(vertices).max())
+    if big > MAX_ABS_COORDINATE:
+        raise MeshError(f"{where}: coordinates up to {big:.3g} exceed {MAX_ABS_COORDINATE:g} "
+                        f"(squared distances would overflow)")
+
+
+def repeated_corner(faces: np.ndarray) -> np.ndarray:
+    """Per face: True when two of its three corners are the same vertex (no triangle)."""
+    return (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
+
+
 def _check_index_range(faces: np.ndarray, n_vertices: int, where: str) -> None:
     if faces.min() < 0 or faces.max() >= n_vertices:
         raise MeshError(f"{where}: face index out of range (min {faces.min()}, max {faces.max()}, "
@@ -379,17 +391,14 @@ def clean_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh", r
         bad = np.flatnonzero(~np.isfinite(vertices).all(axis=1))
         raise MeshError(f"{where}: NaN or infinite coordinates on {plural(len(bad), 'vertex', 'vertices')} "
                         f"used by faces (first: {vertices[bad[0]].tolist()})")
-    big = float(np.abs(vertices).max())
-    if big > MAX_ABS_COORDINATE:
-        raise MeshError(f"{where}: coordinates up to {big:.3g} exceed {MAX_ABS_COORDINATE:g} "
-                        f"(squared distances would overflow)")
+    _check_magnitude(vertices, where)
     # 3. merge vertices with identical coordinates (keep the first occurrence's order)
     vertices, faces, n_merged = merge_coincident_vertices(vertices, faces)
     if n_merged:
         log.append(f"merged {plural(n_merged, 'vertex', 'vertices')} into an earlier "
                    f"vertex with the same coordinates")
     # 4. faces with a repeated corner (not triangles; merging can create them)
-    repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
+    repeated = repeated_corner(faces)
     n_dropped = 0
     if repeated.any():
         faces = faces[~repeated]
@@ -442,14 +451,11 @@ def as_given_arrays(vertices: np.ndarray, faces: np.ndarray, where: str = "mesh"
         vertices, faces = _drop_unused(vertices, faces, finite)
         log.append(f"dropped {plural(int((~finite).sum()), 'vertex', 'vertices')} with NaN/inf "
                    f"coordinates that no face uses")
-    rep = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
+    rep = repeated_corner(faces)
     if rep.all():  # the repairing loader refuses this too: keep its message
         raise MeshError(f"{where}: no faces left after dropping {len(faces)} degenerate or duplicate faces "
                         f"(every face has a repeated corner: no surface to measure)")
-    big = float(np.abs(vertices).max())
-    if big > MAX_ABS_COORDINATE:
-        raise MeshError(f"{where}: coordinates up to {big:.3g} exceed {MAX_ABS_COORDINATE:g} "
-                        f"(squared distances would overflow)")
+    _check_magnitude(vertices, where)
     if merge_coincident:
         vertices, faces, n_merged = merge_coincident_vertices(vertices, faces)
         if n_merged:
