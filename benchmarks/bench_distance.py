@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.metrics import distance as D
+from bench.metrics.closest_point import CellGrid
 from bench.metrics.distance import METRO_SAMPLES_PER_FACE, metro_sample_points, surface_distance
 from watermark.mesh import load_mesh
 
@@ -95,7 +96,7 @@ def main() -> None:
         samples_b = metro_sample_points(other, n_target)
         parts["Metro sampling of the attacked mesh"] = time.perf_counter() - t
         t = time.perf_counter()
-        grid_b = D.CellGrid(other.vertices, other.faces)
+        grid_b = CellGrid(other.vertices, other.faces)
         parts["grid of the attacked mesh"] = time.perf_counter() - t
         t = time.perf_counter()
         fwd = grid_b.squared_distances(samples, order_a)
@@ -108,7 +109,7 @@ def main() -> None:
         parts[f"backward search ({len(samples_b)} samples)"] = time.perf_counter() - t
         for k, v in parts.items():
             print(f"  split: {k}: {v:.3f} s")
-        print(f"  handed to libigl: {int(np.isnan(fwd).sum())} forward, {int(np.isnan(bwd).sum())} backward")
+        print(f"  handed to the face tree: {int(np.isnan(fwd).sum())} forward, {int(np.isnan(bwd).sum())} backward")
 
 
 if __name__ == "__main__":

@@ -11,8 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bench.metrics import closest_point as C
 from bench.metrics import distance as D
-from bench.metrics.distance import CellGrid, metro_sample_points, surface_distance
+from bench.metrics.closest_point import CellGrid, FaceTree
+from bench.metrics.distance import metro_sample_points, surface_distance
 from watermark.mesh import Mesh, load_mesh
 
 PAIRS = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "pairs"
@@ -31,13 +33,13 @@ def _igl_sq(target: Mesh, points: np.ndarray) -> np.ndarray:
 
 
 def _grid_sq(target: Mesh, points: np.ndarray, threads: int = 1) -> tuple[np.ndarray, int]:
-    """Grid search with libigl for the given-up points, as the engine does; and how many gave up."""
+    """Grid search with the face tree for the given-up points, as the engine does; and how many gave up."""
     grid = CellGrid(target.vertices, target.faces)
     d2 = grid.squared_distances(points, threads=threads)
     gave_up = int(np.isnan(d2).sum())
-    far = np.isnan(d2)
+    far = np.flatnonzero(np.isnan(d2))
     if gave_up:
-        d2[far] = _igl_sq(target, points[far])
+        d2[far] = FaceTree(target.vertices, target.faces).squared_distances(points, far, threads=threads)[far]
     return d2, gave_up
 
 
@@ -89,7 +91,7 @@ def test_attacked_pairs_bit_identical(name, params, sphere):
             assert gave_up["fwd"] > 0 and gave_up["bwd"] > 0
 
 
-def test_far_samples_are_handed_to_libigl_and_near_ones_are_not(sphere):
+def test_far_samples_are_handed_to_the_tree_and_near_ones_are_not(sphere):
     moved = sphere.with_vertices(sphere.vertices + [10.0, 0.0, 0.0])
     pts = metro_sample_points(sphere, 10 * sphere.n_faces)
     d2 = CellGrid(moved.vertices, moved.faces).squared_distances(pts, threads=1)
@@ -101,7 +103,7 @@ def test_far_samples_are_handed_to_libigl_and_near_ones_are_not(sphere):
 
 def test_threads_give_the_same_floats(sphere):
     """Chunks per thread start without a warm bound (a query in an empty cell may then be handed
-    to libigl), so which samples go to libigl may differ; the distances do not."""
+    to the tree), so which samples go to the tree may differ; the distances do not."""
     rng = np.random.default_rng(5)
     b = sphere.with_vertices(sphere.vertices + rng.normal(scale=0.01, size=sphere.vertices.shape))
     pts = metro_sample_points(sphere, 60 * sphere.n_faces)  # > 50,000 points: the threaded path
@@ -110,6 +112,68 @@ def test_threads_give_the_same_floats(sphere):
     for threads in (1, 2, 3):
         d2, _ = _grid_sq(b, pts, threads=threads)
         assert np.array_equal(d2, ref), threads
+
+
+TREE_CASES = [
+    ("similarity", {}),
+    ("translate", {"offset": [0.3, 0.0, 0.0]}),
+    ("rotate", {"degrees": 30.0}),
+    ("scale", {"factor": 2.0}),
+    ("noise_uniform", {"amplitude": 0.003}),
+    ("crop", {"keep": 0.5}),
+]
+
+
+@pytest.mark.parametrize("name,params", TREE_CASES, ids=[a for a, _ in TREE_CASES])
+def test_face_tree_alone_is_libigl(name, params, sphere):
+    """The tree answers every query itself (no grid first), in Metro order and in a random order,
+    on one and on two threads: libigl's floats for every sample, both directions."""
+    from attacks import apply_attack
+
+    cow = load_mesh("pymeshlab:cow")
+    rng = np.random.default_rng(1)
+    for mesh, seed in ((cow, 2), (sphere, 7)):
+        other = apply_attack(name, mesh, seed=seed, **params)
+        for src, dst in ((mesh, other), (other, mesh)):
+            pts = metro_sample_points(src, 10 * max(mesh.n_faces, other.n_faces))
+            ref = _igl_sq(dst, pts)
+            tree = FaceTree(dst.vertices, dst.faces)
+            assert np.array_equal(tree.squared_distances(pts, threads=1), ref)
+            shuffled = rng.permutation(len(pts))
+            assert np.array_equal(tree.squared_distances(pts, shuffled, threads=2), ref)
+
+
+def test_face_tree_on_small_and_degenerate_meshes():
+    """One face, two faces, a zero-area face, a repeated face and a lone far point: libigl's floats
+    (a query order that names a subset fills exactly those entries)."""
+    rng = np.random.default_rng(4)
+    v = rng.normal(size=(7, 3))
+    cases = [np.array([[0, 1, 2]]), np.array([[0, 1, 2], [2, 1, 3]]),
+             np.array([[0, 1, 2], [3, 3, 4], [0, 1, 2], [4, 5, 6], [1, 5, 6], [0, 0, 0]])]
+    pts = np.vstack([rng.normal(scale=3.0, size=(500, 3)), v, [[1e3, -1e3, 5.0]]])
+    for faces in cases:
+        ref = _igl_sq(Mesh(v, faces), pts)
+        tree = FaceTree(v, faces)
+        assert np.array_equal(tree.squared_distances(pts, threads=1), ref), faces.tolist()
+        subset = np.array([3, 500, 1, 506])
+        assert np.array_equal(tree.squared_distances(pts, subset, threads=1)[subset], ref[subset])
+
+
+def test_face_tree_is_balanced_and_covers_every_face(sphere):
+    """Median splits: every face in exactly one leaf of at most TREE_LEAF faces, depth
+    ceil(log2(faces / TREE_LEAF)) + 1 at most, every node's box holding its children's."""
+    tree = FaceTree(sphere.vertices, sphere.faces)
+    leaves = np.flatnonzero(tree.left < 0)
+    covered = np.concatenate([np.arange(tree.first[i], tree.first[i] + tree.count[i]) for i in leaves])
+    assert np.array_equal(np.sort(covered), np.arange(sphere.n_faces))
+    assert tree.count[leaves].max() <= C.TREE_LEAF and tree.count[leaves].min() >= 1
+    inner = np.flatnonzero(tree.left >= 0)
+    for kid in (tree.left[inner], tree.left[inner] + 1):
+        assert (tree.node_lo[inner] <= tree.node_lo[kid]).all() and (tree.node_hi[inner] >= tree.node_hi[kid]).all()
+    depth = np.zeros(len(tree.left), dtype=int)
+    for i in inner:  # children are numbered after their parent
+        depth[tree.left[i]] = depth[tree.left[i] + 1] = depth[i] + 1
+    assert depth.max() <= math.ceil(math.log2(sphere.n_faces / C.TREE_LEAF)) + 1
 
 
 def test_point_triangle_kernel_is_libigls_arithmetic():
@@ -129,7 +193,7 @@ def test_point_triangle_kernel_is_libigls_arithmetic():
         F = np.array([[0, 1, 2]])
         pts = np.vstack([V.mean(axis=0) + rng.normal(scale=2.0, size=(60, 3)), V, (V[0] + V[1]) / 2])
         for p in pts:
-            ours = D._point_triangle_sqr(p[0], p[1], p[2], V.reshape(9))
+            ours = C._point_triangle_sqr(p[0], p[1], p[2], V.reshape(9))
             ref = igl.point_simplex_squared_distance(p, V, F, 0)[0]
             assert ours == ref or (math.isnan(ours) and math.isnan(ref)), (t.tolist(), p.tolist(), ours, ref)
             n_checked += 1

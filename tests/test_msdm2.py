@@ -265,3 +265,31 @@ def test_rejects_bad_input(pair):
         msdm2_directed(vx[:, :2], fx, vx, fx)
     with pytest.raises(ValueError):
         msdm2_directed(vx, fx + len(vx), vx, fx)
+
+
+def test_prepared_reference_gives_the_same_floats():
+    """Issue 15: one ``prepare``d reference reused across calls (its curvatures and AABB tree kept,
+    as ``bench.metrics.measure`` does) gives every value of a fresh call bit for bit, whatever
+    was asked before: others with another bounding box (a different maxdim, so other radii),
+    another connectivity, and the reference itself."""
+    from attacks import apply_attack
+    from bench.metrics import measure
+    from bench.metrics.msdm2 import prepare
+    from watermark.mesh import load_mesh
+
+    cow = load_mesh("pymeshlab:cow")
+    others = [apply_attack("noise_uniform", cow, seed=1, amplitude=0.002),
+              apply_attack("scale", cow, factor=1.3),
+              apply_attack("smooth_laplacian", cow, iterations=5),
+              apply_attack("subdivide_loop", cow),
+              apply_attack("noise_uniform", cow, seed=2, amplitude=0.0005),
+              cow]
+    prep = prepare(cow.vertices, cow.faces)
+    for other in others + others[::-1]:
+        fresh = msdm2(other.vertices, other.faces, cow.vertices, cow.faces)
+        reused = msdm2(other.vertices, other.faces, cow.vertices, cow.faces, prep_y=prep)
+        for k in ("msdm2", "x_to_y", "y_to_x"):
+            assert fresh[k] == reused[k], k
+        for k in ("local_x", "local_y"):
+            assert np.array_equal(fresh[k], reused[k]), k
+        assert measure(["msdm2"], cow, other)["msdm2"] == fresh["msdm2"]

@@ -7,22 +7,29 @@ bounding-box diagonal, MSDM2 in [0, 1]).
 from __future__ import annotations
 
 from watermark.mesh import Mesh
+from watermark.topology import cached
 
 NAMES = ("mrms", "hausdorff", "msdm2")
 
 
 def measure(names, reference: Mesh, other: Mesh) -> dict[str, float]:
-    """Values of the named metrics of ``other`` against ``reference`` (computed once each)."""
-    out: dict[str, float] = {}
-    if {"mrms", "hausdorff"} & set(names):
+    """Values of the named metrics of ``other`` against ``reference``.
+
+    Each value is computed once per pair: it is kept with ``other`` (keyed by the reference's
+    content hash), so the strength calibration's last measurement is the embedding metric the
+    sweep reports, and ``mrms`` and ``hausdorff`` share one sampling. The reference's own
+    preparation (Metro samples, search structures, MSDM2's curvatures) is kept with it."""
+    known = cached(other, ("measured", reference.sha256), dict, freeze=lambda d: d)
+    todo = [n for n in names if n not in known]
+    if {"mrms", "hausdorff"} & set(todo):
         from .distance import surface_distance
 
         d = surface_distance(reference, other)
-        for n in ("mrms", "hausdorff"):
-            if n in names:
-                out[n] = float(d[n])
-    if "msdm2" in names:
-        from .msdm2 import msdm2
+        known.update(mrms=float(d["mrms"]), hausdorff=float(d["hausdorff"]))
+    if "msdm2" in todo:
+        from .msdm2 import msdm2, prepare
 
-        out["msdm2"] = float(msdm2(other.vertices, other.faces, reference.vertices, reference.faces)["msdm2"])
-    return out
+        prep = cached(reference, "msdm2_prep", lambda: prepare(reference.vertices, reference.faces), freeze=lambda p: p)
+        known["msdm2"] = float(msdm2(other.vertices, other.faces, reference.vertices, reference.faces,
+                                     prep_y=prep)["msdm2"])
+    return {n: known[n] for n in names if n in known}

@@ -37,17 +37,17 @@ Distance queries (issue 15, ``docs/performance.md``). The distance of a sample t
 the smallest point-triangle distance over all faces. Two engines give the *same floats*:
 
 - ``igl``: libigl's AABB tree search (``igl.AABB.squared_distance``) for every sample;
-- ``grid`` (default): a search over a uniform grid of cells, each listing the faces whose
-  bounding box overlaps it. A sample starts with a known upper bound, its distance to the face
-  that was closest to the previous sample (the samples are visited cell by cell, so that face
-  is nearby); faces are skipped when their bounding box is farther than the bound, and the
-  search stops once the cells searched hold every point within the bound. Each candidate's
-  distance is computed by the arithmetic of libigl's ``point_simplex_squared_distance``
-  (Ericson, *Real-Time Collision Detection*, 5.1.5), operation for operation and in libigl's
-  float order, so the minimum is libigl's value bit for bit (``tests/test_distance_bounded.py``
-  checks it on every reference pair and on attacked pairs). A sample whose bound is more than
-  a few cells wide (far from the other surface: a translated or rotated copy) is handed to
-  libigl's AABB search instead. The kernels are compiled by numba (cached on disk).
+- ``grid`` (default): the bounded searches of ``bench.metrics.closest_point``: a uniform grid
+  of cells, each listing the faces whose bounding box overlaps it, for the samples near the
+  other surface, and a bounding-volume hierarchy for the samples the grid gives up on (far from
+  the other surface: a translated, rotated or scaled copy). A sample starts with a known upper
+  bound, its distance to the face that was closest to the previous sample (the samples are
+  visited cell by cell, so that face is nearby); faces are skipped when their bounding box is
+  farther than the bound. Each candidate's distance is computed by the arithmetic of libigl's
+  ``point_simplex_squared_distance`` (Ericson, *Real-Time Collision Detection*, 5.1.5),
+  operation for operation and in libigl's float order, so the minimum is libigl's value bit for
+  bit (``tests/test_distance_bounded.py`` checks it on every reference pair and on attacked
+  pairs). The kernels are compiled by numba (cached on disk).
 
 The pymeshlab filter's uniform-grid search degrades badly when the two meshes lie far apart (a
 bunny translated by 0.3 diagonals: 272 s against 2.2 s for libigl), which every similarity
@@ -56,31 +56,17 @@ attack causes; this is why it is not the default.
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
 from watermark.mesh import Mesh
 from watermark.topology import cached
 
-try:  # the compiled kernels; without numba the ``grid`` engine falls back to ``igl`` (same floats)
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a dependency
-    njit = None
+from .closest_point import CellGrid, FaceTree, njit  # njit is None without numba: ``grid`` is ``igl`` then
 
 #: Metro's default density: the sample budget is this many times the larger face count.
 METRO_SAMPLES_PER_FACE = 10.0
 ENGINES = ("grid", "igl", "pymeshlab")
-
-#: Grid cell edge, in mean face-bounding-box extents (measured: 0.5-2 are within 10 %).
-GRID_CELL = 1.0
-#: A sample whose search block would exceed this many cells per axis goes to libigl's AABB.
-GRID_MAX_SPAN = 5
-#: At most this many cells per face (and 32 listings per face): ``h`` grows until both hold.
-CELLS_PER_FACE = 8
-#: Bounds are inflated by this relative amount (and an absolute ``1e-10 x`` the coordinates'
-#: scale) before pruning: a face is skipped only when it is provably farther, far beyond rounding.
-_REL_SLACK = 1e-9
 
 
 def surface_distance(original: Mesh, other: Mesh, samples_per_face: float = METRO_SAMPLES_PER_FACE,
@@ -239,97 +225,7 @@ def _stats(d2: np.ndarray) -> dict:
     return {"rms": float(np.sqrt(np.mean(d2))), "max": float(d.max()), "mean": float(d.mean())}
 
 
-# -- engine "grid": bounded search over a cell grid, libigl's point-triangle arithmetic ---------
-
-
-class CellGrid:
-    """Faces of one mesh listed per cell of a uniform grid, for exact closest-point queries.
-
-    Cells are cubes of edge ``h`` (``GRID_CELL`` x the mean face bounding-box extent, enlarged
-    until the grid has at most ``8 x faces`` cells and ``32 x faces`` listings) over the faces'
-    bounding box; a face is listed in every cell its bounding box overlaps (with a margin of
-    1e-6 cells against rounding). With ``inline`` each listing carries its face's bounding box
-    and corners (a cell's candidates are read from contiguous memory: faster queries, about 3 x
-    the memory and a longer build; used for the cached reference), else listings are face ids."""
-
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, inline: bool = False):
-        v = vertices
-        c0, c1, c2 = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
-        flo = np.minimum(np.minimum(c0, c1), c2)
-        fhi = np.maximum(np.maximum(c0, c1), c2)
-        self.origin = flo.min(axis=0)
-        extent = fhi.max(axis=0) - self.origin
-        m = len(faces)
-        h = GRID_CELL * float(np.mean((fhi - flo).max(axis=1)))
-        if not h > 0:
-            h = float(extent.max()) or 1.0
-        while True:
-            dims = np.floor(extent / h).astype(np.int64) + 1
-            lo = np.clip(np.floor((flo - self.origin) / h - 1e-6), 0, dims - 1).astype(np.int64)
-            hi = np.clip(np.floor((fhi - self.origin) / h + 1e-6), 0, dims - 1).astype(np.int64)
-            listings = int(np.prod(hi - lo + 1, axis=1).sum())
-            if np.prod(dims.astype(np.float64)) <= max(CELLS_PER_FACE * m, 4096) and listings <= 32 * m + 4096:
-                break
-            h *= 1.5
-        self.h, self.dims = h, dims
-        self.start, entry_face = _fill_cells(lo, hi, dims)
-        tri = np.concatenate([c0, c1, c2], axis=1)  # (m, 9): a, b, c
-        if inline:  # each listing carries its face's box and corners: a cell's candidates are contiguous
-            self.ids = np.arange(len(entry_face), dtype=np.int64)
-            self.lo, self.hi, self.tri = flo[entry_face], fhi[entry_face], tri[entry_face]
-        else:
-            self.ids, self.lo, self.hi, self.tri = entry_face, flo, fhi, tri
-        scale = max(float(np.abs(flo).max()), float(np.abs(fhi).max())) + float(extent.max())
-        self.slack = (1e-10 * scale) ** 2  # absolute slack on squared distances
-
-    @property
-    def nbytes(self) -> int:
-        return sum(a.nbytes for a in (self.start, self.ids, self.lo, self.hi, self.tri))
-
-    def order(self, points: np.ndarray) -> np.ndarray:
-        """A permutation of ``points`` that visits them cell by cell (counting sort)."""
-        return _cell_order(_read_only_view(points), self.origin, self.h, self.dims)
-
-    def squared_distances(self, points: np.ndarray, order: np.ndarray | None = None,
-                          threads: int | None = None) -> np.ndarray:
-        """Squared distance of every point to the mesh: NaN where the search gave up (the point's
-        bound spans more than ``GRID_MAX_SPAN`` cells per axis); libigl's floats elsewhere."""
-        points = _read_only_view(points)
-        order = self.order(points) if order is None else _read_only_view(order, np.int64)
-        out = np.empty(len(points))
-        args = (points, order, self.origin, self.h, self.dims, self.start, self.ids, self.lo, self.hi, self.tri,
-                self.slack, _REL_SLACK, GRID_MAX_SPAN, out)
-        threads = _threads() if threads is None else threads
-        n = len(points)
-        if threads <= 1 or n < 50_000:
-            _search(*args, 0, n)
-        else:
-            from concurrent.futures import ThreadPoolExecutor
-
-            cuts = np.linspace(0, n, 4 * threads + 1).astype(np.int64)
-            with ThreadPoolExecutor(threads) as pool:  # the kernel releases the GIL
-                list(pool.map(lambda k: _search(*args, cuts[k], cuts[k + 1]), range(len(cuts) - 1)))
-        return out
-
-
-def _read_only_view(a: np.ndarray, dtype=np.float64) -> np.ndarray:
-    """A read-only C-contiguous view (numba compiles one signature per array type: the cached
-    samples and their order are read-only, so every query array is made so)."""
-    view = np.ascontiguousarray(a, dtype=dtype).view()
-    view.setflags(write=False)
-    return view
-
-
-def _threads() -> int:
-    """Threads for the queries: ``IGL_NUM_THREADS`` (set per worker by ``bench.executors``),
-    else the cores this process may use."""
-    value = os.environ.get("IGL_NUM_THREADS", "")
-    if value.isdigit() and int(value) > 0:
-        return int(value)
-    try:
-        return len(os.sched_getaffinity(0)) or 1
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
+# -- engine "grid": bounded search over a cell grid, then a tree (bench.metrics.closest_point) ----
 
 
 def _grid(mesh: Mesh) -> CellGrid:
@@ -342,26 +238,31 @@ def _sample_order(mesh: Mesh, samples: np.ndarray, grid: CellGrid) -> np.ndarray
     return cached(mesh, ("metro_order", len(samples)), lambda: grid.order(samples), freeze=_read_only)
 
 
+def _tree(mesh: Mesh) -> FaceTree:
+    return cached(mesh, "metro_tree", lambda: FaceTree(mesh.vertices, mesh.faces), freeze=lambda t: t)
+
+
 def _exact_squared_distances(grid: CellGrid, target: Mesh, points: np.ndarray, order: np.ndarray,
                              tree=None) -> np.ndarray:
-    """Grid search, then libigl's AABB search (``tree()``, default a new tree of ``target``) for
-    the points where the grid gave up."""
+    """Grid search, then the face tree (``tree()``, default a new tree of ``target``) for the
+    points where the grid gave up, in the same visiting order (the same floats either way)."""
     d2 = grid.squared_distances(points, order)
-    far = np.flatnonzero(np.isnan(d2))
-    if len(far):
-        aabb = tree() if tree is not None else _aabb(target)
-        d2[far], _, _ = aabb.squared_distance(target.vertices, target.faces, points[far])
+    far = np.isnan(d2)
+    if far.any():
+        far_order = order[far[order]]  # the given-up points, in the grid's visiting order
+        d2[far_order] = (tree() if tree is not None else FaceTree(target.vertices, target.faces)) \
+            .squared_distances(points, far_order)[far_order]
     return d2
 
 
 def _two_way_distances_grid(a: Mesh, b: Mesh, samples_a: np.ndarray, samples_b: np.ndarray) -> tuple[dict, dict]:
     """As :func:`_two_way_distances_igl` (the same floats), by the bounded grid search.
 
-    ``a``'s grid, its AABB tree (built only if some sample needs it) and the cell order of its
-    samples are cached with ``a``; ``b``'s grid is built per call."""
+    ``a``'s grid, its face tree (built only if some sample needs it) and the cell order of its
+    samples are cached with ``a``; ``b``'s grid (and tree, if needed) are built per call."""
     grid_a = _grid(a)
     fwd = _exact_squared_distances(CellGrid(b.vertices, b.faces), b, samples_a, _sample_order(a, samples_a, grid_a))
-    bwd = _exact_squared_distances(grid_a, a, samples_b, grid_a.order(samples_b), tree=lambda: _cached_aabb(a))
+    bwd = _exact_squared_distances(grid_a, a, samples_b, grid_a.order(samples_b), tree=lambda: _tree(a))
     return _stats(fwd), _stats(bwd)
 
 
@@ -392,184 +293,10 @@ def _two_way_distances(a: Mesh, b: Mesh, samples_a: np.ndarray, samples_b: np.nd
     return out[0], out[1]
 
 
-# -- compiled kernels (numba; nopython, no fast-math: IEEE double in source order) --------------
+# -- compiled Metro sampling (numba; no fast-math: the numpy version's floats) -----------------
 
 if njit is not None:
-    _JIT = dict(cache=True, nogil=True, error_model="numpy")  # numpy error model: x / 0 -> inf, as in C++
-
-    @njit(inline="always", **_JIT)
-    def _dot(x0, x1, x2, y0, y1, y2):
-        # Eigen's fixed-size dot product of 3-vectors: (x0 y0 + x1 y1) + x2 y2 (checked bit for bit
-        # against libigl's results on 760,000 Bunny samples)
-        return (x0 * y0 + x1 * y1) + x2 * y2
-
-    @njit(inline="always", **_JIT)
-    def _point_triangle_sqr(px, py, pz, t):
-        """Squared distance of p to the triangle ``t`` (9 coordinates a, b, c): libigl's
-        ``point_simplex_squared_distance`` (Ericson's closest point by Voronoi regions, then
-        ``(p - c).squaredNorm()``), the same operations in the same order."""
-        a0, a1, a2, b0, b1, b2, c0, c1, c2 = t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8]
-        ab0, ab1, ab2 = b0 - a0, b1 - a1, b2 - a2
-        ac0, ac1, ac2 = c0 - a0, c1 - a1, c2 - a2
-        ap0, ap1, ap2 = px - a0, py - a1, pz - a2
-        d1 = _dot(ab0, ab1, ab2, ap0, ap1, ap2)
-        d2 = _dot(ac0, ac1, ac2, ap0, ap1, ap2)
-        if d1 <= 0.0 and d2 <= 0.0:  # vertex region a
-            return _dot(ap0, ap1, ap2, ap0, ap1, ap2)
-        bp0, bp1, bp2 = px - b0, py - b1, pz - b2
-        d3 = _dot(ab0, ab1, ab2, bp0, bp1, bp2)
-        d4 = _dot(ac0, ac1, ac2, bp0, bp1, bp2)
-        if d3 >= 0.0 and d4 <= d3:  # vertex region b
-            return _dot(bp0, bp1, bp2, bp0, bp1, bp2)
-        vc = d1 * d4 - d3 * d2
-        if (a0 != b0 or a1 != b1 or a2 != b2) and vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:  # edge ab
-            v = d1 / (d1 - d3)
-            e0, e1, e2 = px - (a0 + v * ab0), py - (a1 + v * ab1), pz - (a2 + v * ab2)
-            return _dot(e0, e1, e2, e0, e1, e2)
-        cp0, cp1, cp2 = px - c0, py - c1, pz - c2
-        d5 = _dot(ab0, ab1, ab2, cp0, cp1, cp2)
-        d6 = _dot(ac0, ac1, ac2, cp0, cp1, cp2)
-        if d6 >= 0.0 and d5 <= d6:  # vertex region c
-            return _dot(cp0, cp1, cp2, cp0, cp1, cp2)
-        vb = d5 * d2 - d1 * d6
-        if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:  # edge ac
-            w = d2 / (d2 - d6)
-            e0, e1, e2 = px - (a0 + w * ac0), py - (a1 + w * ac1), pz - (a2 + w * ac2)
-            return _dot(e0, e1, e2, e0, e1, e2)
-        va = d3 * d6 - d5 * d4
-        if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:  # edge bc
-            w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-            e0, e1, e2 = px - (b0 + w * (c0 - b0)), py - (b1 + w * (c1 - b1)), pz - (b2 + w * (c2 - b2))
-            return _dot(e0, e1, e2, e0, e1, e2)
-        denom = 1.0 / (va + vb + vc)  # interior
-        v = vb * denom
-        w = vc * denom
-        e0 = px - ((a0 + ab0 * v) + ac0 * w)
-        e1 = py - ((a1 + ab1 * v) + ac1 * w)
-        e2 = pz - ((a2 + ab2 * v) + ac2 * w)
-        return _dot(e0, e1, e2, e0, e1, e2)
-
-    @njit(**_JIT)
-    def _fill_cells(lo, hi, dims):
-        """CSR of cells -> faces: ``start`` (cells + 1) and the face of every listing."""
-        ny, nz = dims[1], dims[2]
-        counts = np.zeros(dims[0] * ny * nz + 1, np.int64)
-        for f in range(lo.shape[0]):
-            for x in range(lo[f, 0], hi[f, 0] + 1):
-                for y in range(lo[f, 1], hi[f, 1] + 1):
-                    for z in range(lo[f, 2], hi[f, 2] + 1):
-                        counts[(x * ny + y) * nz + z + 1] += 1
-        start = np.cumsum(counts)
-        fill = start[:-1].copy()
-        entry = np.empty(start[-1], np.int64)
-        for f in range(lo.shape[0]):
-            for x in range(lo[f, 0], hi[f, 0] + 1):
-                for y in range(lo[f, 1], hi[f, 1] + 1):
-                    for z in range(lo[f, 2], hi[f, 2] + 1):
-                        c = (x * ny + y) * nz + z
-                        entry[fill[c]] = f
-                        fill[c] += 1
-        return start, entry
-
-    @njit(inline="always", **_JIT)
-    def _cell_of(x, o, h, n):
-        return min(max(int(math.floor((x - o) / h)), 0), n - 1)
-
-    @njit(**_JIT)
-    def _cell_order(points, origin, h, dims):
-        ny, nz = dims[1], dims[2]
-        n = points.shape[0]
-        key = np.empty(n, np.int64)
-        counts = np.zeros(dims[0] * ny * nz + 1, np.int64)
-        for i in range(n):
-            c = ((_cell_of(points[i, 0], origin[0], h, dims[0]) * ny + _cell_of(points[i, 1], origin[1], h, ny)) * nz
-                 + _cell_of(points[i, 2], origin[2], h, nz))
-            key[i] = c
-            counts[c + 1] += 1
-        pos = np.cumsum(counts)
-        order = np.empty(n, np.int64)
-        for i in range(n):
-            order[pos[key[i]]] = i
-            pos[key[i]] += 1
-        return order
-
-    @njit(inline="always", **_JIT)
-    def _scan_cell(px, py, pz, c, start, ids, lo, hi, tri, best, bj, thr, slack, rel):
-        for k in range(start[c], start[c + 1]):
-            j = ids[k]
-            bx = max(lo[j, 0] - px, px - hi[j, 0], 0.0)
-            by = max(lo[j, 1] - py, py - hi[j, 1], 0.0)
-            bz = max(lo[j, 2] - pz, pz - hi[j, 2], 0.0)
-            if bx * bx + by * by + bz * bz > thr:  # the face's box is beyond the bound
-                continue
-            d = _point_triangle_sqr(px, py, pz, tri[j])
-            if d < best:
-                best = d
-                bj = j
-                thr = min(thr, d * (1.0 + rel) + slack)
-        return best, bj, thr
-
-    @njit(**_JIT)
-    def _search(points, order, origin, h, dims, start, ids, lo, hi, tri, slack, rel, max_span, out, i0, i1):
-        """``out[order[i]]`` for i in [i0, i1): the smallest squared point-triangle distance.
-
-        Bound: the distance to the previous query's closest face (an upper bound on the minimum),
-        inflated by ``rel`` and ``slack``; a face is skipped when its bounding box is farther.
-        First the query's own cell; if the bound reaches beyond that cell's walls, every cell
-        overlapping the bound's box (all faces within the bound have a box overlapping one), or
-        NaN when that block is wider than ``max_span`` cells."""
-        nx, ny, nz = dims[0], dims[1], dims[2]
-        ox, oy, oz = origin[0], origin[1], origin[2]
-        bj = -1
-        for i in range(i0, i1):
-            q = order[i]
-            px, py, pz = points[q, 0], points[q, 1], points[q, 2]
-            best = np.inf
-            thr = np.inf
-            if bj >= 0:  # warm start from the previous (nearby) query's closest face
-                best = _point_triangle_sqr(px, py, pz, tri[bj])
-                thr = best * (1.0 + rel) + slack
-            cx, cy, cz = _cell_of(px, ox, h, nx), _cell_of(py, oy, h, ny), _cell_of(pz, oz, h, nz)
-            c0 = (cx * ny + cy) * nz + cz
-            best, bj, thr = _scan_cell(px, py, pz, c0, start, ids, lo, hi, tri, best, bj, thr, slack, rel)
-            # distance from p to the walls of its cell that have cells behind them
-            rho = np.inf
-            if cx > 0:
-                rho = min(rho, px - (ox + cx * h))
-            if cx < nx - 1:
-                rho = min(rho, ox + (cx + 1) * h - px)
-            if cy > 0:
-                rho = min(rho, py - (oy + cy * h))
-            if cy < ny - 1:
-                rho = min(rho, oy + (cy + 1) * h - py)
-            if cz > 0:
-                rho = min(rho, pz - (oz + cz * h))
-            if cz < nz - 1:
-                rho = min(rho, oz + (cz + 1) * h - pz)
-            if rho > 0.0 and thr <= rho * rho:
-                out[q] = best
-                continue
-            r = math.sqrt(thr)
-            if not r <= max_span * h * 0.5:
-                out[q] = np.nan
-                bj = -1
-                continue
-            x0, x1 = _cell_of(px - r, ox, h, nx), _cell_of(px + r, ox, h, nx)
-            y0, y1 = _cell_of(py - r, oy, h, ny), _cell_of(py + r, oy, h, ny)
-            z0, z1 = _cell_of(pz - r, oz, h, nz), _cell_of(pz + r, oz, h, nz)
-            for x in range(x0, x1 + 1):
-                dx = max(ox + x * h - px, px - (ox + (x + 1) * h), 0.0)
-                for y in range(y0, y1 + 1):
-                    dy = max(oy + y * h - py, py - (oy + (y + 1) * h), 0.0)
-                    for z in range(z0, z1 + 1):
-                        c = (x * ny + y) * nz + z
-                        if c == c0:
-                            continue
-                        dz = max(oz + z * h - pz, pz - (oz + (z + 1) * h), 0.0)
-                        if dx * dx + dy * dy + dz * dz > thr:
-                            continue
-                        best, bj, thr = _scan_cell(px, py, pz, c, start, ids, lo, hi, tri, best, bj, thr, slack, rel)
-            out[q] = best if best < np.inf else np.nan
+    _JIT = dict(cache=True, nogil=True, error_model="numpy")
 
     @njit(**_JIT)
     def _edge_points(p0, p1, counts):

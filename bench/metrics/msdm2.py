@@ -377,6 +377,16 @@ class _Prep:
         # b - a for every adjacency slot a -> b
         self.slot_vec = v[self.nbr] - v[rows[order]]
         self._curv_cache: dict[float, np.ndarray] = {}
+        self._aabb = None
+
+    def aabb(self):
+        """libigl's AABB tree of this surface, built on first use and kept."""
+        if self._aabb is None:
+            import igl
+
+            self._aabb = igl.AABB()
+            self._aabb.init(self.v, self.f)
+        return self._aabb
 
     # -- MEPP2's sphere-bounded traversal -------------------------------------------------
     def traverse_chunk(self, c0: int, c1: int, radius: float, visited: np.ndarray,
@@ -553,12 +563,11 @@ def _curv_tensor_chunk(prep: _Prep, E: dict, c0: int, m: int, radii):
 def _match(px: np.ndarray, py: _Prep):
     """Closest points on Y and MEPP2's interpolation weights for every vertex ``px`` of X.
 
-    The closest face comes from libigl's AABB tree; where two faces are equally close (the
-    vertex projects onto an edge or a vertex of Y) it may pick another face than CGAL's tree.
+    The closest face comes from libigl's AABB tree (``py.aabb()``: the tree and query that
+    ``igl.point_mesh_squared_distance`` builds on every call); where two faces are equally close
+    (the vertex projects onto an edge or a vertex of Y) it may pick another face than CGAL's tree.
     """
-    import igl
-
-    _, fid, near = igl.point_mesh_squared_distance(px, py.v, py.f)
+    _, fid, near = py.aabb().squared_distance(py.v, py.f, px)
     fid = np.asarray(fid, dtype=np.int64).ravel()
     near = np.ascontiguousarray(near, dtype=np.float64)
     tri = py.f[fid]
@@ -683,8 +692,18 @@ def msdm2_directed(vx, fx, vy, fy) -> tuple[float, np.ndarray]:
     return g, local[:px.n_given]
 
 
-def msdm2(vx, fx, vy, fy, symmetric: bool = True) -> dict:
-    """MSDM2 between X and Y.
+def prepare(v, f) -> _Prep:
+    """The per-mesh part of MSDM2 (connectivity, edge terms, then curvatures and the AABB tree
+    as they are needed), to pass as ``prep_y`` to every :func:`msdm2` call against the same Y
+    (``bench.metrics.measure`` keeps it with the reference mesh). The values are the same bit for
+    bit: a curvature radius is computed from a traversal at the largest radius asked for at the
+    time, and a neighbourhood of a smaller radius is that traversal filtered by distance, in the
+    same order (``_Prep.traverse_chunk``); ``tests/test_msdm2.py`` compares."""
+    return _Prep(v, f)
+
+
+def msdm2(vx, fx, vy, fy, symmetric: bool = True, prep_y: _Prep | None = None) -> dict:
+    """MSDM2 between X and Y (``prep_y``: ``prepare(vy, fy)`` kept from an earlier call, or None).
 
     ``x_to_y`` iterates over X (projected on Y), ``y_to_x`` the reverse; ``msdm2`` is their mean
     when ``symmetric`` (MEPP2's symmetric value), else ``x_to_y``. ``local_x`` / ``local_y`` are
@@ -692,7 +711,7 @@ def msdm2(vx, fx, vy, fy, symmetric: bool = True) -> dict:
     the given vertices; ``local_x_copies`` / ``local_y_copies`` those of the vertex copies MEPP2's
     reader adds (``mepp2_surface``; usually empty): a global value is the cube mean of both.
     """
-    px, py = _Prep(vx, fx), _Prep(vy, fy)
+    px, py = _Prep(vx, fx), (prep_y if prep_y is not None else _Prep(vy, fy))
     if symmetric:
         # both directions need each mesh's curvature at the radii of both maxdims: one traversal
         radii = [md * rc for md in (px.maxdim, py.maxdim) for rc in _scales()]
