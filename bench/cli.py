@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -143,17 +144,22 @@ def cmd_embed(args) -> int:
     rec_path = Path(args.record) if args.record else out.with_suffix(".json")
     if rec_path.resolve() == out.resolve():
         raise MeshmarkError(f"{out}: the record and the mesh would be the same file")
-    save_mesh(wm, out)
-    write_record(rec_path, record)
-    if not args.no_check:  # issue 16: read both files back; a mark that does not read back is no mark
-        from watermark.selfcheck import check_embedding
+    # written beside their destinations first, moved into place only once they read back: a failed
+    # check (or a crash) leaves files already at --out / --record as they were
+    tmp_out = out.with_name(f".{out.stem}.meshmark-tmp{out.suffix}")
+    tmp_rec = rec_path.with_name(f".{rec_path.stem}.meshmark-tmp{rec_path.suffix}")
+    try:
+        save_mesh(wm, tmp_out)
+        write_record(tmp_rec, record)
+        if not args.no_check:  # issue 16: read both files back; a mark that does not read back is no mark
+            from watermark.selfcheck import check_embedding
 
-        try:
-            check_embedding(method, mesh, load_mesh_as_given(out), read_record(rec_path))  # as extract reads it
-        except MeshmarkError:
-            out.unlink(missing_ok=True)
-            rec_path.unlink(missing_ok=True)
-            raise
+            check_embedding(method, mesh, load_mesh_as_given(tmp_out), read_record(tmp_rec))  # as extract reads it
+        os.replace(tmp_out, out)
+        os.replace(tmp_rec, rec_path)
+    finally:
+        tmp_out.unlink(missing_ok=True)
+        tmp_rec.unlink(missing_ok=True)
     print(json.dumps({"mesh": str(out), "record": str(rec_path), "method": method.name,
                       "n_vertices": wm.n_vertices}))
     return 0

@@ -204,9 +204,10 @@ def test_cli_embed_reads_back_from_its_file_or_exits_2(name, tmp_path, capsys):
     assert rc == 0 and res["rho"] == 1.0
 
 
-def test_cli_embed_refusal_deletes_the_files(tmp_path, capsys):
+def test_cli_embed_refusal_leaves_no_files(tmp_path, capsys):
     """A failing self-check (forced: conditioning=paper on the exact icosphere) exits 2 with one
-    line and leaves neither the mesh nor the record; --no-check writes them."""
+    line and leaves neither the mesh nor the record (nor touches ones already there); --no-check
+    writes them."""
     src = tmp_path / "ico.obj"
     save_mesh(_mesh("icosphere"), src)  # 17 digits: the symmetry survives the file
     out = tmp_path / "wm.obj"
@@ -219,6 +220,10 @@ def test_cli_embed_refusal_deletes_the_files(tmp_path, capsys):
     assert "self-check" in err and not out.exists() and not out.with_suffix(".json").exists()
     assert cli_main(args + ["--no-check"]) == 0
     assert out.exists() and out.with_suffix(".json").exists()
+    # a refused embedding over files that exist leaves them as they were, and no temporary file
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert cli_main(args) == 2
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
 
 
 def test_sweep_records_a_failed_self_check_as_an_embed_error(tmp_path):

@@ -124,12 +124,17 @@ class Frame:
 def normalise(mesh_vertices: np.ndarray, faces: np.ndarray, axis: str) -> Frame:
     """R2 on the given vertex positions; raises MeshError when the volume vanishes."""
     v = np.asarray(mesh_vertices, dtype=np.float64)
-    vol, m1, m2 = volume_moments(v, faces)
-    size = float(np.abs(v - v.mean(axis=0)).max()) or 1.0
+    # moments about the vertex centroid, not the world origin: the same solid, but a model far from
+    # the origin (a similarity with a large offset) would lose its second moments to cancellation
+    # (m2 / vol - centre centre^T with |centre| >> size); R2 is translation invariant either way
+    origin = v.mean(axis=0)
+    vol, m1, m2 = volume_moments(v - origin, faces)
+    size = float(np.abs(v - origin).max()) or 1.0
     if not abs(vol) > 1e-12 * size ** 3:
         raise MeshError("wang2011_moments: the mesh encloses no volume (open, flat or self-cancelling surface)")
-    centre = m1 / vol
-    cov = m2 / vol - np.outer(centre, centre)
+    local = m1 / vol
+    centre = origin + local
+    cov = m2 / vol - np.outer(local, local)
     evals, evecs = np.linalg.eigh(cov)
     axes = evecs[:, ::-1].T.copy()            # descending: major, middle, minor
     scale = abs(vol) ** (1.0 / 3.0)

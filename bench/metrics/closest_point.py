@@ -305,6 +305,25 @@ if njit is not None:
                 thr = min(thr, d * (1.0 + rel) + slack)
         return best, bj, thr
 
+    @njit(inline="always", **_JIT)
+    def _wall(px, py, pz, x0, x1, y0, y1, z0, z1, ox, oy, oz, h, nx, ny, nz):
+        """Distance from p to the walls of the block of cells [x0, x1] x [y0, y1] x [z0, z1] that
+        have cells behind them (inf when none has): every point nearer than that is in the block."""
+        wall = np.inf
+        if x0 > 0:
+            wall = min(wall, px - (ox + x0 * h))
+        if x1 < nx - 1:
+            wall = min(wall, ox + (x1 + 1) * h - px)
+        if y0 > 0:
+            wall = min(wall, py - (oy + y0 * h))
+        if y1 < ny - 1:
+            wall = min(wall, oy + (y1 + 1) * h - py)
+        if z0 > 0:
+            wall = min(wall, pz - (oz + z0 * h))
+        if z1 < nz - 1:
+            wall = min(wall, oz + (z1 + 1) * h - pz)
+        return wall
+
     @njit(**_JIT)
     def _search(points, order, origin, h, dims, start, ids, lo, hi, tri, slack, rel, max_span, out, i0, i1):
         """``out[order[i]]`` for i in [i0, i1): the smallest squared point-triangle distance.
@@ -334,20 +353,7 @@ if njit is not None:
             c0 = (cx * ny + cy) * nz + cz
             warm = bj
             best, bj, thr = _scan_cell(px, py, pz, c0, start, ids, lo, hi, tri, best, bj, thr, slack, rel, warm)
-            # distance from p to the walls of its cell that have cells behind them
-            rho = np.inf
-            if cx > 0:
-                rho = min(rho, px - (ox + cx * h))
-            if cx < nx - 1:
-                rho = min(rho, ox + (cx + 1) * h - px)
-            if cy > 0:
-                rho = min(rho, py - (oy + cy * h))
-            if cy < ny - 1:
-                rho = min(rho, oy + (cy + 1) * h - py)
-            if cz > 0:
-                rho = min(rho, pz - (oz + cz * h))
-            if cz < nz - 1:
-                rho = min(rho, oz + (cz + 1) * h - pz)
+            rho = _wall(px, py, pz, cx, cx, cy, cy, cz, cz, ox, oy, oz, h, nx, ny, nz)
             if rho > 0.0 and thr <= rho * rho:
                 out[q] = best
                 gave_up = False
@@ -377,19 +383,7 @@ if njit is not None:
                         best, bj, thr = _scan_cell(px, py, pz, c, start, ids, lo, hi, tri, best, bj, thr, slack, rel,
                                                    warm)
             if clamped:  # exact only if the bound found fits inside the block searched
-                wall = np.inf  # distance from p to the block's walls that have cells behind them
-                if x0 > 0:
-                    wall = min(wall, px - (ox + x0 * h))
-                if x1 < nx - 1:
-                    wall = min(wall, ox + (x1 + 1) * h - px)
-                if y0 > 0:
-                    wall = min(wall, py - (oy + y0 * h))
-                if y1 < ny - 1:
-                    wall = min(wall, oy + (y1 + 1) * h - py)
-                if z0 > 0:
-                    wall = min(wall, pz - (oz + z0 * h))
-                if z1 < nz - 1:
-                    wall = min(wall, oz + (z1 + 1) * h - pz)
+                wall = _wall(px, py, pz, x0, x1, y0, y1, z0, z1, ox, oy, oz, h, nx, ny, nz)
                 if not (best < np.inf and wall > 0.0 and thr <= wall * wall):
                     out[q] = np.nan
                     gave_up = True

@@ -1,0 +1,164 @@
+"""The tables of docs/benchmark-reproduction.md, from the run folders that produced them.
+
+    meshmark run configs/wang2010-venus.yaml      # -> results/wang2010-venus
+    meshmark run configs/bin-population.yaml      # -> results/bin-population/run
+    meshmark run configs/leaderboard.yaml         # -> results/leaderboard
+    python examples/benchmark_reproduction.py [--venus DIR] [--bins DIR] [--five DIR]
+
+Prints Markdown: (1) both published Venus rows of the Wang et al. 2010 benchmark beside ours,
+cell by cell, with the difference; (2) Cho's BER against the vertices per bin; (3) the
+five-method table under the Wang protocol with the winner of every attack level.
+The published values are the benchmark's results page as read in
+``../shared/docs/wang2010-protocol.md`` (BER, mean of 5 trials).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import pandas as pd
+
+# (attack, level key, level value) -> (Cho Perceptual, Wang Perceptual, Cho Geometric, Wang Geometric)
+PUBLISHED = {
+    ("similarity", None): (0, 0, 0, 0),
+    ("reorder", None): (0, 0, 0, 0),
+    ("noise_uniform", 0.0005): (.01, 0, 0, .02),
+    ("noise_uniform", 0.001): (.03, .01, .01, .15),
+    ("noise_uniform", 0.003): (.13, .08, .10, .29),
+    ("noise_uniform", 0.005): (.28, .16, .24, .40),
+    ("smooth_laplacian", 5): (.10, 0, .06, .06),
+    ("smooth_laplacian", 10): (.23, .01, .16, .18),
+    ("smooth_laplacian", 30): (.38, .07, .34, .39),
+    ("smooth_laplacian", 50): (.45, .14, .42, .51),
+    ("quantize", 11): (0, 0, 0, .01),
+    ("quantize", 10): (.04, .01, .02, .17),
+    ("quantize", 9): (.14, .01, .06, .27),
+    ("quantize", 8): (.26, .05, .18, .39),
+    ("quantize", 7): (.46, .17, .41, .53),
+    ("subdivide_midpoint", None): (.04, 0, .02, 0),
+    ("subdivide_sqrt3", None): (.14, 0, .09, .01),
+    ("subdivide_loop", None): (.16, 0, .09, .01),
+}
+PUBLISHED_DISTORTION = {"cho": ("MSDM 0.19", "d_MRMS 0.012 %"), "wang2011": ("MSDM 0.14", "d_MRMS 0.018 %")}
+LEVEL_KEY = {"noise_uniform": "amplitude", "smooth_laplacian": "iterations", "quantize": "bits"}
+NAMES = {"noise_uniform": "noise", "smooth_laplacian": "smoothing", "quantize": "quantization",
+         "subdivide_midpoint": "subdivision midpoint", "subdivide_sqrt3": "subdivision sqrt3",
+         "subdivide_loop": "subdivision Loop", "similarity": "similarity", "reorder": "reordering",
+         "simplify": "simplification"}
+
+
+def _rows(run: Path) -> pd.DataFrame:
+    d = pd.read_csv(run / "results.csv")
+    d = d[(d.hypothesis == "h1") & (d.status == "ok")].copy()
+    d["model"] = [Path(m).stem.split("_")[0] + ("" if "loop" not in m else "_" + Path(m).stem.split("_")[-1])
+                  for m in d.model]
+    d["x"] = [json.loads(lv).get(LEVEL_KEY.get(a, ""), None) for a, lv in zip(d.attack, d.level)]
+    if "edges_removed" in "".join(d.level):
+        s = d.attack == "simplify"
+        d.loc[s, "x"] = [json.loads(lv)["edges_removed"] for lv in d.level[s]]
+    return d
+
+
+def _label(attack: str, x) -> str:
+    name = NAMES.get(attack, attack)
+    if x is None or x != x:
+        return name
+    if attack == "noise_uniform":
+        return f"{name} {x * 100:g} %"
+    if attack == "simplify":
+        return f"{name} {x * 100:g} %"
+    return f"{name} {x:g}"
+
+
+def side_by_side(run: Path) -> str:
+    d = _rows(run)
+    ber = d.groupby(["method_label", "attack", "x"], dropna=False).ber.mean()
+    out = []
+    emb = d.groupby("method_label")[["embed_mrms", "embed_msdm2"]].mean()
+    out.append("Embedding distortion reached (mean over the 5 keys) and the published one:\n")
+    out.append("| setting | d_MRMS | MSDM2 | published |\n| --- | ---: | ---: | --- |")
+    for label in sorted(emb.index):
+        fam = "wang2011" if label.startswith("wang2011") else "cho"
+        pub = PUBLISHED_DISTORTION[fam][0 if label.endswith("perceptual") else 1]
+        out.append(f"| {label} | {emb.loc[label, 'embed_mrms'] * 100:.4f} % | {emb.loc[label, 'embed_msdm2']:.3f} | {pub} |")
+    for proto, col_cho, col_wang in (("perceptual", 0, 1), ("geometric", 2, 3)):
+        out.append(f"\n**{proto.capitalize()} protocol** (BER, mean of 5 keys; difference = ours - published):\n")
+        out.append("| attack | Cho published | Cho I (mean) | diff | Cho II (variance) | diff | Wang published | wang2011_moments | diff |")
+        out.append("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+        for (attack, x), pub in PUBLISHED.items():
+            def get(label):
+                try:
+                    return float(ber.loc[(label, attack, x if x is not None else float("nan"))])
+                except KeyError:
+                    sub = ber.loc[label]
+                    sub = sub[sub.index.get_level_values(0) == attack]
+                    return float(sub.iloc[0]) if len(sub) == 1 else float("nan")
+            c1, c2, w = get(f"cho-I-{proto}"), get(f"cho-II-{proto}"), get(f"wang2011-{proto}")
+            pc, pw = pub[col_cho], pub[col_wang]
+            out.append(f"| {_label(attack, x)} | {pc:.2f} | {c1:.3f} | {c1 - pc:+.3f} | {c2:.3f} | {c2 - pc:+.3f} | "
+                       f"{pw:.2f} | {w:.3f} | {w - pw:+.3f} |")
+    return "\n".join(out)
+
+
+def bin_population(run: Path) -> str:
+    d = _rows(run)
+    d["per_bin"] = d.n_vertices / 64
+    models = d.groupby("model").n_vertices.first().sort_values()
+    ber = d.groupby(["method_label", "model", "attack", "x"]).ber.mean()
+    out = []
+    for label in sorted(d.method_label.unique()):
+        out.append(f"\n**{label}** (BER, mean of 5 keys; vertices per bin in the header):\n")
+        out.append("| attack | " + " | ".join(f"{m} ({models[m] / 64:.0f})" for m in models.index) + " |")
+        out.append("| --- |" + " ---: |" * len(models))
+        for (attack, x) in d[["attack", "x"]].drop_duplicates().itertuples(index=False):
+            vals = [ber.get((label, m, attack, x), float("nan")) for m in models.index]
+            out.append(f"| {_label(attack, x)} | " + " | ".join(f"{v:.3f}" for v in vals) + " |")
+        emb = d[d.method_label == label].groupby("model").embed_mrms.mean()
+        out.append("| embedding d_MRMS | " + " | ".join(f"{emb[m] * 100:.4f} %" for m in models.index) + " |")
+    return "\n".join(out)
+
+
+def five_methods(run: Path) -> str:
+    d = _rows(run)
+    d["league"] = ["perceptual" if lb.endswith("perceptual") else "geometric" for lb in d.method_label]
+    d["setting"] = [lb.rsplit("-", 1)[0] for lb in d.method_label]
+    out = []
+    for model in sorted(d.model.unique()):
+        for league in ("geometric", "perceptual"):
+            s = d[(d.model == model) & (d.league == league)]
+            ber = s.groupby(["setting", "attack", "x"], dropna=False).ber.mean().unstack(0)
+            settings = list(ber.columns)
+            emb = s.groupby("setting")[["embed_mrms", "embed_msdm2"]].mean()
+            out.append(f"\n**{model}, {league} protocol** (BER, mean of 5 keys; winner = lowest BER, ties listed):\n")
+            out.append("| attack | " + " | ".join(settings) + " | winner |")
+            out.append("| --- |" + " ---: |" * len(settings) + " --- |")
+            out.append("| embedding d_MRMS | " + " | ".join(f"{emb.loc[c, 'embed_mrms'] * 100:.4f} %" for c in settings) + " | |")
+            out.append("| embedding MSDM2 | " + " | ".join(f"{emb.loc[c, 'embed_msdm2']:.3f}" for c in settings) + " | |")
+            order = [(a, x) for a, x in s[["attack", "x"]].drop_duplicates().itertuples(index=False)]
+            for attack, x in order:
+                row = ber.loc[(attack, x)] if (attack, x) in ber.index else ber.xs(attack, level=0).iloc[0]
+                best = row.min()
+                win = [c for c in settings if row[c] <= best + 1e-12]
+                out.append(f"| {_label(attack, x)} | " + " | ".join(f"{row[c]:.3f}" for c in settings)
+                           + f" | {', '.join(win) if len(win) < len(settings) else 'all'} |")
+    return "\n".join(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--venus", default="results/wang2010-venus")
+    ap.add_argument("--bins", default="results/bin-population/run")
+    ap.add_argument("--five", default="results/leaderboard")
+    args = ap.parse_args()
+    for title, fn, path in (("Published rows beside ours", side_by_side, args.venus),
+                            ("Bin population", bin_population, args.bins),
+                            ("Five methods, the Wang protocol", five_methods, args.five)):
+        if (Path(path) / "results.csv").is_file():
+            print(f"## {title} ({path})\n")
+            print(fn(Path(path)))
+            print()
+
+
+if __name__ == "__main__":
+    main()
