@@ -1,11 +1,9 @@
 # The distribution attacks (issue 13, docs/distribution.md): what happens to a watermark when the
 # model is published today. The three methods at the Geometric protocol's strength (d_MRMS =
-# 0.02 % of the diagonal, as configs/wang2010.yaml), 64-bit payloads, 2 keys, against every
+# 0.02 % of the diagonal, as configs/wang2010.yaml), 64-bit payloads, 5 keys, against every
 # distribution attack over a range of strengths: storage (float32, glTF), OBJ text 8 -> 4
 # significant digits, Draco 16 -> 8 quantisation bits, print and scan (rescan noise 0 -> 0.1 % of
 # the diagonal) and voxel remeshing 512 -> 64 cells. Models as configs/wang2010.yaml.
-# Two keys, not the protocol's five: Poisson rescans and 512-cell voxel remeshes take 1-3 min of CPU
-# a cell here, and 2 keys (276 cells) is about 1.5 h of CPU on 2 cores; 5 keys would be about 3.5 h.
 # meshmark run configs/distribution.yaml && meshmark report results/distribution
 name: distribution
 output: results/distribution
@@ -28,7 +26,7 @@ methods:
     label: cho-variance-geometric
     params: {n_bits: 64}
     calibrate: {metric: mrms, target: 0.0002}
-keys: 2
+keys: 5
 attacks:
   - name: none
   - name: float32
