@@ -81,6 +81,15 @@ class Method:
     def extract(self, tested: Mesh, record: dict, original: Mesh | None = None) -> ExtractionResult:
         raise NotImplementedError
 
+    def new_record(self, params: dict, key: int, bits, version: int | None = None, **fields) -> dict:
+        """The record contract's keys (``RECORD_KEYS``; ``version`` after ``method`` when given),
+        then the method's own ``fields`` in the order given."""
+        record = {"method": self.name}
+        if version is not None:
+            record["version"] = version
+        record.update(params=params, key=int(key), payload=[int(b) for b in bits], **fields)
+        return record
+
 
 METHODS: dict[str, Method] = {}
 ORIGINS: dict[str, Origin] = {}  # method name -> where it was registered from (watermark.plugins)

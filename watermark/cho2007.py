@@ -231,17 +231,10 @@ class ChoNormHistogram(Method):
             bins = norm_bins(vertices, n_bits)
             converged = not (self.unmet_bins(bins, bin_bits, p["alpha"]) & ~failed).any()
 
-        record = {
-            "method": self.name,
-            "params": p,
-            "key": int(key),
-            "payload": [int(b) for b in bits],
-            "n_vertices": mesh.n_vertices,
-            # diagnostics only; extraction needs none of them
-            "passes": passes,
-            "converged": bool(converged),
-            "failed_bins": [int(i) for i in np.flatnonzero(failed)],
-        }
+        record = self.new_record(p, key, bits, n_vertices=mesh.n_vertices,
+                                 # diagnostics only; extraction needs none of them
+                                 passes=passes, converged=bool(converged),
+                                 failed_bins=[int(i) for i in np.flatnonzero(failed)])
         return mesh.with_vertices(vertices), record
 
     def extract(self, tested: Mesh, record: dict, original: Mesh | None = None) -> ExtractionResult:

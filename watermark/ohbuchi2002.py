@@ -266,14 +266,9 @@ class Ohbuchi2002(Method):
         p = self.validate(params)
         bits = payload_from_key(key, p["n_bits"]) if payload is None else check_payload(payload, p["n_bits"])
         v = self.watermarked_vertices(mesh, key, bits, p)
-        record = {
-            "method": self.name,
-            "version": RECORD_VERSION,
-            "params": p,
-            "key": int(key),
-            "payload": [int(b) for b in bits],
-            "original": {"n_vertices": mesh.n_vertices, "n_faces": mesh.n_faces, "sha256": mesh.sha256},
-        }
+        record = self.new_record(p, key, bits, version=RECORD_VERSION,
+                                 original={"n_vertices": mesh.n_vertices, "n_faces": mesh.n_faces,
+                                           "sha256": mesh.sha256})
         return mesh.with_vertices(v), record
 
     # -- R4 ---------------------------------------------------------------------------------

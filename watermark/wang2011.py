@@ -529,20 +529,12 @@ class Wang2011(Method):
                 new_u, bad = self._deform(u, faces, cells, frame, chosen[off], targets[off], p)
                 failed[np.flatnonzero(off)[bad]] = True
             v = frame.to_world(new_u)
-        record = {
-            "method": self.name,
-            "version": RECORD_VERSION,
-            "params": p,
-            "key": int(key),
-            "payload": [int(b) for b in bits],
-            "cells": [int(c) for c in chosen],
-            "offsets": None if offsets is None else [float(o) for o in offsets],
-            "n_vertices": mesh.n_vertices,
-            # diagnostics only
-            "passes": passes,
-            "converged": bool(converged),
-            "failed_bits": [int(i) for i in np.flatnonzero(failed)],
-        }
+        record = self.new_record(p, key, bits, version=RECORD_VERSION, cells=[int(c) for c in chosen],
+                                 offsets=None if offsets is None else [float(o) for o in offsets],
+                                 n_vertices=mesh.n_vertices,
+                                 # diagnostics only
+                                 passes=passes, converged=bool(converged),
+                                 failed_bits=[int(i) for i in np.flatnonzero(failed)])
         return mesh.with_vertices(v), record
 
     def extract(self, tested: Mesh, record: dict, original: Mesh | None = None) -> ExtractionResult:

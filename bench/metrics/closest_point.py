@@ -62,10 +62,7 @@ class CellGrid:
     the memory and a longer build; used for the cached reference), else listings are face ids."""
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, inline: bool = False):
-        v = vertices
-        c0, c1, c2 = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
-        flo = np.minimum(np.minimum(c0, c1), c2)
-        fhi = np.maximum(np.maximum(c0, c1), c2)
+        c0, c1, c2, flo, fhi = _face_boxes(vertices, faces)
         self.origin = flo.min(axis=0)
         extent = fhi.max(axis=0) - self.origin
         m = len(faces)
@@ -110,6 +107,12 @@ class CellGrid:
         return out
 
 
+def _face_boxes(v: np.ndarray, faces: np.ndarray):
+    """Every face's corners (three (m, 3) arrays) and bounding box (lower, upper corners)."""
+    c0, c1, c2 = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
+    return c0, c1, c2, np.minimum(np.minimum(c0, c1), c2), np.maximum(np.maximum(c0, c1), c2)
+
+
 def _slack(flo: np.ndarray, fhi: np.ndarray) -> float:
     """Absolute slack on squared distances: (1e-10 x the coordinates' scale)^2."""
     scale = max(float(np.abs(flo).max()), float(np.abs(fhi).max())) + float((fhi.max(axis=0) - flo.min(axis=0)).max())
@@ -125,10 +128,7 @@ class FaceTree:
     query visits the nodes whose box is within its bound, the nearer child first."""
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray):
-        v = np.ascontiguousarray(vertices, dtype=np.float64)
-        c0, c1, c2 = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
-        flo = np.minimum(np.minimum(c0, c1), c2)
-        fhi = np.maximum(np.maximum(c0, c1), c2)
+        c0, c1, c2, flo, fhi = _face_boxes(np.ascontiguousarray(vertices, dtype=np.float64), faces)
         centroid = (flo + fhi) * 0.5
         self.node_lo, self.node_hi, self.left, self.first, self.count, perm = _build_tree(flo, fhi, centroid, TREE_LEAF)
         self.lo, self.hi = flo[perm], fhi[perm]
@@ -142,8 +142,9 @@ class FaceTree:
 
     def squared_distances(self, points: np.ndarray, order: np.ndarray | None = None,
                           threads: int | None = None) -> np.ndarray:
-        """Squared distance of every point to the mesh (libigl's floats); ``order`` the visiting
-        order (any order gives the same floats; nearby consecutive points are faster)."""
+        """Squared distance to the mesh (libigl's floats) of the points ``order`` names, in that
+        visiting order (default all; any order gives the same floats, nearby consecutive points
+        are faster). Entries of points ``order`` does not name are left undefined."""
         points = _read_only_view(points)
         order = np.arange(len(points)) if order is None else np.ascontiguousarray(order, dtype=np.int64)
         out = np.empty(len(points))
