@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 
 from watermark.errors import MeshError
-from watermark.mesh import Mesh, drop_unreferenced
+from watermark.mesh import Mesh
+from watermark.mesh_arrays import drop_unreferenced
 
 
 def to_meshset(mesh: Mesh):

@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 
 from watermark.errors import MeshmarkError
-from watermark.mesh import Mesh, drop_unreferenced
+from watermark.mesh import Mesh
+from watermark.mesh_arrays import drop_unreferenced
 from watermark.params import Param
 
 from ._common import AXIS_DOC, check_direction, unit_direction

@@ -19,7 +19,8 @@ import io
 import numpy as np
 
 from watermark.errors import MeshError
-from watermark.mesh import Mesh, clean_arrays, drop_unreferenced
+from watermark.mesh import Mesh
+from watermark.mesh_arrays import clean_arrays, drop_unreferenced
 from watermark.params import Param
 
 from .registry import attack

@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from watermark.mesh import Mesh, drop_unreferenced
+from watermark.mesh import Mesh
+
+from watermark.mesh_arrays import drop_unreferenced
 from watermark.params import Param
 
 from ._common import at_most_one

@@ -7,14 +7,19 @@
 - ``write_attack_set(config, {model: path}, out)``, ``score(index_csv, detections_csv, out, payload)``:
   the offline protocol.
 
+The package is in layers, one subpackage each (``docs/architecture.md``): ``bench.metrics``
+(distortion between two meshes), ``bench.sweep`` (config, plan, cells, executors, store, the CSV),
+``bench.report`` (tables, plots, statistics, leaderboard, renderings, the paper's figures), and at
+the top the entry points ``bench.api``, ``bench.offline``, ``bench.paper`` and ``bench.cli``.
+
 Names are imported on first use, so ``import bench`` (and the command line) stays fast.
 """
 from __future__ import annotations
 
 _API = {
     "run_sweep": "api", "run": "api", "SweepResult": "api",
-    "write_report": "report", "read_results": "results",
-    "load_config": "config", "load_sweep_config": "config",
+    "write_report": "report.run_report", "read_results": "sweep.results",
+    "load_config": "sweep.config", "load_sweep_config": "sweep.config",
     "write_attack_set": "offline", "score": "offline",
 }
 

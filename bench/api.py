@@ -5,11 +5,11 @@
 >>> df[df.hypothesis == "h1"].groupby(["method_label", "attack"]).rho.mean()  # doctest: +SKIP
 
 :func:`run` is the one sweep driver: it loads and validates the config (its ``plugins:``
-first), lays out the plan, runs it through the cell store (``bench.sweep``), writes
-``results.csv``, the report (``bench.report``) and ``manifest.json``, and returns a
+first), lays out the plan, runs it through the cell store (``bench.sweep.driver``), writes
+``results.csv``, the report (``bench.report.run_report``) and ``manifest.json``, and returns a
 :class:`SweepResult`. :func:`run_sweep` is the same returning the CSV as a ``pandas.DataFrame``.
 A config is a YAML path, a mapping (paths in it relative to the current folder) or a validated
-:class:`~bench.config.SweepConfig`.
+:class:`~bench.sweep.config.SweepConfig`.
 """
 from __future__ import annotations
 
@@ -23,12 +23,12 @@ from typing import Any, Callable
 
 from watermark.errors import ConfigError, MeshmarkError
 
-from .config import SweepConfig, load_sweep_config
-from .report import write_report
-from .results import atomic_write, git_revision, read_results, rows_to_csv, write_manifest
-from .runner import Plan, make_plan
-from .store import OutputLock, package_version
-from .sweep import Interrupted, check_output_dir, execute
+from .sweep.config import SweepConfig, load_sweep_config
+from .report.run_report import write_report
+from .sweep.results import atomic_write, git_revision, read_results, rows_to_csv, write_manifest
+from .sweep.runner import Plan, make_plan
+from .sweep.store import OutputLock, package_version
+from .sweep.driver import Interrupted, check_output_dir, execute
 
 __all__ = ["SweepResult", "load_sweep_config", "run", "run_sweep", "read_results", "write_report"]
 

@@ -38,8 +38,8 @@ def cmd_run(args) -> int:
 
 
 def _tables_and_plots(csv_path: Path, out: Path, plots: bool = True) -> list[Path]:
-    """The full report (``bench.report``) of a results CSV, written into ``out``."""
-    from .report import write_report
+    """The full report (``bench.report.run_report``) of a results CSV, written into ``out``."""
+    from .report.run_report import write_report
 
     return write_report(csv_path, out, plots=plots)
 
@@ -47,9 +47,9 @@ def _tables_and_plots(csv_path: Path, out: Path, plots: bool = True) -> list[Pat
 def _print_summary(csv_path: Path) -> None:
     import pandas as pd
 
-    from .report import prepare, robustness
-    from .results import read_results
-    from .stats import h1_rows
+    from .report.run_report import prepare, robustness
+    from .sweep.results import read_results
+    from .report.stats import h1_rows
 
     t, _ = robustness(prepare(h1_rows(read_results(csv_path))), score="rho")
     if t.empty:
@@ -59,7 +59,7 @@ def _print_summary(csv_path: Path) -> None:
 
 
 def cmd_compare(args) -> int:
-    from .compare import compare_files
+    from .report.compare import compare_files
 
     report = compare_files(args.baseline, args.new, rho_tol=args.rho_tol, ber_tol=args.ber_tol)
     print(report.format(max_rows=args.max_rows))
@@ -75,7 +75,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from .report import write_report
+    from .report.run_report import write_report
 
     src = Path(args.dir)
     csv_path = src if src.is_file() else src / "results.csv"
@@ -84,8 +84,8 @@ def cmd_report(args) -> int:
     out = Path(args.out) if args.out else csv_path.parent / "report"
     for p in write_report(csv_path, out, plots=not args.no_plots):
         print(p)
-    if args.html:  # the leaderboard page of this one run (bench.leaderboard)
-        from .leaderboard import write_leaderboard
+    if args.html:  # the leaderboard page of this one run (bench.report.leaderboard)
+        from .report.leaderboard import write_leaderboard
 
         for p in write_leaderboard([csv_path.parent], out, formats=("html",)):
             print(p)
@@ -93,8 +93,8 @@ def cmd_report(args) -> int:
 
 
 def cmd_leaderboard(args) -> int:
-    """One ranking of every method setting of the run folders, per calibration target (bench.leaderboard)."""
-    from .leaderboard import write_leaderboard
+    """One ranking of every method setting of the run folders, per calibration target (bench.report.leaderboard)."""
+    from .report.leaderboard import write_leaderboard
 
     for p in write_leaderboard(args.dirs, args.out, render=not args.no_render):
         print(p)
@@ -134,7 +134,7 @@ def cmd_embed(args) -> int:
     from watermark.mesh import load_mesh, load_mesh_as_given, save_mesh
     from watermark.params import parse_cli_params
 
-    from .results import read_record, write_record
+    from .sweep.results import read_record, write_record
 
     mesh = load_mesh(args.mesh)
     method = get_method(args.method)
@@ -169,7 +169,7 @@ def cmd_extract(args) -> int:
     from watermark.base import get_method
     from watermark.mesh import load_mesh, load_mesh_as_given
 
-    from .results import read_record
+    from .sweep.results import read_record
 
     record = read_record(args.record)
     method = get_method(record["method"])
@@ -209,7 +209,7 @@ def cmd_distortion(args) -> int:
         res = msdm2(b.vertices, b.faces, a.vertices, a.faces)  # symmetric; local_x: OTHER on ORIGINAL
         values["msdm2"] = float(res["msdm2"])
         if args.local_ply:
-            from .localmap import write_scalar_ply
+            from .report.localmap import write_scalar_ply
 
             write_scalar_ply(b, res["local_x"], args.local_ply, name="msdm2")
             values["local_ply"] = str(args.local_ply)
@@ -391,7 +391,7 @@ def _one_line_warning(message, category, filename, lineno, line=None) -> str:
 
 
 def _terminate(signum, frame):
-    from .sweep import Interrupted
+    from .sweep.driver import Interrupted
 
     raise Interrupted(signum)
 
@@ -400,7 +400,7 @@ def main(argv=None) -> int:
     import signal
     import warnings
 
-    from .sweep import Interrupted
+    from .sweep.driver import Interrupted
 
     warnings.formatwarning = _one_line_warning  # a warning is one line on stderr, like an error
     args = build_parser().parse_args(argv)

@@ -33,10 +33,10 @@ from watermark.errors import ConfigError, MeshmarkError
 from watermark.mesh import load_mesh_as_given, save_mesh
 
 from . import metrics as metric_lib
-from .config import load_sweep_config, stable_json, validated_grids
-from .report import write_report
-from .results import COLUMNS, atomic_write, format_value, rows_to_csv
-from .runner import _one_line, model_cells
+from .sweep.config import load_sweep_config, stable_json, validated_grids
+from .report.run_report import write_report
+from .sweep.results import COLUMNS, atomic_write, format_value, rows_to_csv
+from .sweep.runner import _one_line, model_cells
 
 INDEX_COLUMNS = ["id", "model", "attack", "attack_family", "level", "trial", "attack_seed", "path",
                  "n_vertices", "n_faces", "n_vertices_attacked", "attack_mrms", "attack_hausdorff",

@@ -5,7 +5,7 @@
 
 CONFIG defaults to configs/wang2010-quick.yaml. Every measurement runs in a fresh Python process
 (nothing cached, native thread pools not started: each run loads its models and builds their
-topology as ``meshmark run`` does) and times ``bench.runner.execute`` on the config's plan (no
+topology as ``meshmark run`` does) and times ``bench.sweep.runner.execute`` on the config's plan (no
 CSV, tables or plots: the sweep itself); the figure kept is the best of ``--repeat``.
 
 - ``--jobs 1,2``: worker processes. ``--threads`` native threads per worker (libigl's distance
@@ -28,7 +28,7 @@ CSV, tables or plots: the sweep itself); the figure kept is the best of ``--repe
 Where the time goes (the ``--jobs 1`` run, in its own process): embed, attack and extract from
 the CSV's timing columns (``t_embed_s`` once per embedding, minus the metric time of the strength
 calibration, which is reported apart); every metric call is wrapped with a timer: an embedding
-metric, a calibration metric (``bench.calibrate``) or an attack metric (a mesh returned by the
+metric, a calibration metric (``bench.sweep.calibrate``) or an attack metric (a mesh returned by the
 runner's ``apply_attack``), and so are ``surface_distance`` and ``msdm2``; rest = wall time minus
 all of that. ``--profile`` also writes a cProfile of one ``--jobs 1`` pass. The 1-minute load
 average (``os.getloadavg``) is printed with each figure: the machine may be shared.
@@ -52,13 +52,26 @@ ROOT = Path(__file__).resolve().parents[1]
 STAGES = ("embed", "calibration metrics", "embed metrics", "attack", "extract", "attack metrics", "rest")
 
 
+def _layout_module(name: str):
+    """``bench.sweep.<name>`` / ``bench.report.<name>``, or ``bench.<name>`` in a revision from
+    before the layered layout (issue 26; ``--compare`` may run such a revision's code)."""
+    import importlib
+
+    new = {"calibrate": "bench.sweep.calibrate", "runner": "bench.sweep.runner", "config": "bench.sweep.config",
+           "driver": "bench.sweep.driver"}[name]
+    try:
+        return importlib.import_module(new)
+    except ImportError:
+        return importlib.import_module({"driver": "bench.sweep"}.get(name, f"bench.{name}"))
+
+
 @contextlib.contextmanager
 def timers(acc: dict):
     """Wrap the metric functions with timers adding into ``acc`` (seconds)."""
-    from bench import calibrate as calibrate_mod
     from bench import metrics as metric_lib
-    from bench import runner
     from bench.metrics import distance, msdm2
+
+    calibrate_mod, runner = _layout_module("calibrate"), _layout_module("runner")
 
     attacked = weakref.WeakSet()  # meshes the runner's attacks returned (no id reuse after GC)
     saved = [(metric_lib, "measure", metric_lib.measure), (calibrate_mod, "measure", calibrate_mod.measure),
@@ -111,13 +124,9 @@ def stage_sums(rows: list[dict]) -> dict[str, float]:
 
 def child(spec: dict) -> dict:
     """One measurement in this (fresh) process: make_plan, then execute, timed."""
-    from bench.config import load_config
-    from bench.runner import make_plan
-
-    try:
-        from bench.sweep import execute
-    except ImportError:  # revisions before bench.sweep (--compare with an older REV)
-        from bench.runner import execute
+    load_config = _layout_module("config").load_config
+    make_plan = _layout_module("runner").make_plan
+    execute = _layout_module("driver").execute
 
     cfg_path = Path(spec["config"])
     cfg, _ = load_config(cfg_path)
@@ -144,7 +153,7 @@ def child(spec: dict) -> dict:
         out["stages"] = sums
         out["functions"] = {k: v for k, v in acc.items() if k not in STAGES}
     if spec.get("profile"):
-        from bench.runner import _MODELS, run_group
+        _MODELS, run_group = _layout_module("runner")._MODELS, _layout_module("runner").run_group
 
         _MODELS.clear()
         plan = make_plan(cfg, cfg_path)
@@ -163,7 +172,7 @@ def _timing(column: str) -> bool:
 
 def measure(config: str, jobs: int, threads: str, repeat: int, pythonpath: str | None = None, **extra) -> dict:
     """The best of ``repeat`` child runs (fresh processes); ``pythonpath``: the code to run."""
-    from bench.executors import THREAD_VARIABLES
+    from bench.sweep.executors import THREAD_VARIABLES
 
     best = None
     for _ in range(repeat):

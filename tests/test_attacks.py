@@ -8,7 +8,8 @@ import trimesh
 
 from attacks import apply_attack, get_attack, list_attacks, validate_attack_params
 from watermark.errors import MeshmarkError, ParameterError
-from watermark.mesh import Mesh, drop_unreferenced
+from watermark.mesh import Mesh
+from watermark.mesh_arrays import drop_unreferenced
 
 EXPECTED = {
     "none": "identity",

@@ -7,7 +7,8 @@ import pytest
 import trimesh
 
 from attacks import apply_attack
-from watermark.mesh import Mesh, drop_unreferenced
+from watermark.mesh import Mesh
+from watermark.mesh_arrays import drop_unreferenced
 
 
 def _octahedron() -> Mesh:

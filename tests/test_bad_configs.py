@@ -4,7 +4,7 @@ the allowed values, exit status 2, before any work starts (nothing written to th
 Checked twice: ``load_config`` + ``make_plan`` (where the config is validated) and ``meshmark run``
 (in-process ``bench.cli.main``, and a few through a real subprocess). Cases that the config code
 once did not handle as the issue asks were ``xfail(strict=True)``; they now pass (the
-fixes belong to ``bench/config.py`` / ``bench/runner.py``; see ``docs/reliability.md``).
+fixes belong to ``bench/sweep/config.py`` / ``bench/sweep/runner.py``; see ``docs/reliability.md``).
 """
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 from bench.cli import main
-from bench.config import load_config
-from bench.runner import make_plan
+from bench.sweep.config import load_config
+from bench.sweep.runner import make_plan
 from watermark.errors import ConfigError, MeshmarkError
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -47,10 +47,10 @@ def _with(**replace) -> str:
     return "\n".join(out) + "\n"
 
 
-FIX_NESTED_KEYS = ("bench/config.py _format_validation: for an extra_forbidden error below the top level, "
+FIX_NESTED_KEYS = ("bench/sweep/config.py _format_validation: for an extra_forbidden error below the top level, "
                    "list the fields of the nested model (MethodSpec: name, params, label; AttackSpec: "
                    "name, levels)")
-FIX_STRICT = ("bench/config.py _Strict.model_config: add strict=True (pydantic's lax mode turns "
+FIX_STRICT = ("bench/sweep/config.py _Strict.model_config: add strict=True (pydantic's lax mode turns "
               "true into 1 and '3' into 3)")
 
 # id -> (config text, substrings the one-line message must hold [after the config path])
@@ -112,8 +112,8 @@ CASES = {
     "python_object_new": (BASE + "extra: !!python/object/new:subprocess.Popen [['touch', '{pwned}']]\n",
                           ["not valid YAML (only plain YAML is accepted)", "python/object/new:subprocess.Popen"]),
     "python_name": ("!!python/name:os.system\n", ["not valid YAML", "python/name:os.system"]),
-    "python_object_top": ("!!python/object:bench.config.SweepConfig {name: x}\n",
-                          ["not valid YAML", "python/object:bench.config.SweepConfig"]),
+    "python_object_top": ("!!python/object:bench.sweep.config.SweepConfig {name: x}\n",
+                          ["not valid YAML", "python/object:bench.sweep.config.SweepConfig"]),
     "invalid_yaml": (BASE + "seed: [1, 2\n", ["not valid YAML (only plain YAML is accepted)"]),
     "not_a_mapping": ("- pymeshlab:cow\n- average_normal\n", ["the config must be a mapping of keys, got list"]),
     "empty_file": ("", ["the config must be a mapping of keys, got NoneType"]),
@@ -195,7 +195,7 @@ MODEL_CASES = {
     "model_garbage": (str(DATA / "bad" / "garbage.ply"), "garbage.ply: not a PLY file"),
     "model_point_cloud": (str(DATA / "bad" / "point_cloud.ply"), "146 vertices but no faces"),
 }
-FIX_MODELS = ("bench/runner.py make_plan: check every model while validating (builtin name known, file "
+FIX_MODELS = ("bench/sweep/runner.py make_plan: check every model while validating (builtin name known, file "
               "loads: load_mesh_with_report) and raise ConfigError(f'{config_path}: models.{i}: {exc}'); "
               "today the error comes from cmd_run's model loading and names neither the config nor the key")
 

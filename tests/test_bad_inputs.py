@@ -21,7 +21,8 @@ from bench.cli import main
 from bench.metrics import measure
 from watermark.base import get_method
 from watermark.errors import EmbeddingError, MeshError, MeshmarkError
-from watermark.mesh import Mesh, clean_arrays, load_mesh, load_mesh_with_report, save_mesh
+from watermark.mesh import Mesh, load_mesh, load_mesh_with_report, save_mesh
+from watermark.mesh_arrays import clean_arrays
 
 DATA = Path(__file__).resolve().parent / "data"
 BAD = DATA / "bad"

@@ -1,6 +1,6 @@
 import pytest
 
-from bench.calibrate import calibrate
+from bench.sweep.calibrate import calibrate
 from bench.metrics import measure
 from watermark.base import get_method
 from watermark.errors import MeshmarkError

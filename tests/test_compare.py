@@ -4,7 +4,7 @@ import csv
 import pytest
 
 from bench.cli import main
-from bench.compare import compare_files, read_cells
+from bench.report.compare import compare_files, read_cells
 
 COLUMNS = ["model", "n_vertices", "method", "method_label", "method_params", "key", "attack", "level",
            "trial", "rho", "ber", "status", "error", "t_embed_s", "t_attack_s", "t_extract_s"]

@@ -1,4 +1,4 @@
-"""Issue 7, distributed execution: Dask distributed as the engine (bench.executors.run_dask).
+"""Issue 7, distributed execution: Dask distributed as the engine (bench.sweep.executors.run_dask).
 
 A ``distributed.LocalCluster`` on loopback (two single-threaded worker processes) runs one task
 per group; the CSV is the same (timing columns aside) as the local pool's, resumed runs reuse the
@@ -16,8 +16,8 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 from bench.cli import main  # noqa: E402
-from bench.results import rows_to_csv  # noqa: E402
-from bench.results import COLUMNS, TIMING_COLUMNS  # noqa: E402
+from bench.sweep.results import rows_to_csv  # noqa: E402
+from bench.sweep.results import COLUMNS, TIMING_COLUMNS  # noqa: E402
 
 CONFIG = """\
 name: dask
@@ -118,7 +118,7 @@ def test_local_cluster_workers_get_the_thread_cap_and_no_malloc_trim(monkeypatch
     import dask
     from distributed.nanny import _get_env_variables
 
-    from bench.executors import THREAD_VARIABLES, dask_worker_environ
+    from bench.sweep.executors import THREAD_VARIABLES, dask_worker_environ
 
     for name in THREAD_VARIABLES + ("MALLOC_TRIM_THRESHOLD_",):
         monkeypatch.delenv(name, raising=False)  # an explicit variable of the parent would win

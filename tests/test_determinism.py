@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from bench.cli import main
-from bench.results import TIMING_COLUMNS
+from bench.sweep.results import TIMING_COLUMNS
 from watermark.base import payload_from_key
 
 MESHMARK = Path(sys.executable).with_name("meshmark")

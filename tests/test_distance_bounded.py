@@ -14,6 +14,7 @@ import pytest
 from bench.metrics import closest_point as C
 from bench.metrics import distance as D
 from bench.metrics.closest_point import CellGrid, FaceTree
+from bench.metrics.closest_point_kernels import point_triangle_sqr
 from bench.metrics.distance import metro_sample_points, surface_distance
 from watermark.mesh import Mesh, load_mesh
 
@@ -193,7 +194,7 @@ def test_point_triangle_kernel_is_libigls_arithmetic():
         F = np.array([[0, 1, 2]])
         pts = np.vstack([V.mean(axis=0) + rng.normal(scale=2.0, size=(60, 3)), V, (V[0] + V[1]) / 2])
         for p in pts:
-            ours = C._point_triangle_sqr(p[0], p[1], p[2], V.reshape(9))
+            ours = point_triangle_sqr(p[0], p[1], p[2], V.reshape(9))
             ref = igl.point_simplex_squared_distance(p, V, F, 0)[0]
             assert ours == ref or (math.isnan(ours) and math.isnan(ref)), (t.tolist(), p.tolist(), ours, ref)
             n_checked += 1

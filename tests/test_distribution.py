@@ -12,7 +12,8 @@ from attacks import apply_attack, list_attacks
 from attacks.distribution import draco_step, sample_surface
 from bench.cli import main
 from bench.metrics import measure
-from watermark.mesh import Mesh, drop_unreferenced, load_mesh, save_mesh
+from watermark.mesh import Mesh, load_mesh, save_mesh
+from watermark.mesh_arrays import drop_unreferenced
 
 DISTRIBUTION = ("draco", "float32", "gltf", "obj_text", "rescan", "voxel_remesh")
 
@@ -228,7 +229,7 @@ def test_voxel_remesh_closed_and_within_a_cell(resolution, sphere2):
 def test_configs_cover_every_distribution_attack(name):
     from pathlib import Path
 
-    from bench.config import load_config
+    from bench.sweep.config import load_config
 
     cfg, _ = load_config(Path(__file__).resolve().parents[1] / "configs" / name)
     assert {a.name for a in cfg.attacks} >= set(DISTRIBUTION)

@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 
 from attacks.registry import ATTACKS, attack
-from bench import results as results_mod
+from bench.sweep import results as results_mod
 from bench.cli import main
-from bench.config import load_config
-from bench.runner import make_plan
-from bench.sweep import execute
+from bench.sweep.config import load_config
+from bench.sweep.runner import make_plan
+from bench.sweep.driver import execute
 from watermark import mesh as mesh_mod
 from watermark.errors import MeshmarkError
 from watermark.mesh import Mesh, load_mesh, save_mesh
@@ -230,7 +230,7 @@ def test_run_with_a_dead_worker_exits_1(tmp_path, capsys):
 
 
 FIX_BROKEN_POOL = (
-    "bench/runner.py execute: on BrokenProcessPool every unfinished future fails, so groups that "
+    "bench/sweep/runner.py execute: on BrokenProcessPool every unfinished future fails, so groups that "
     "shared the pool with the dead worker get error rows too; collect the groups whose future raised "
     "BrokenProcessPool and re-run each alone in a fresh ProcessPoolExecutor(max_workers=1): a group that "
     "kills its worker again gets the 'worker:' error rows, the others their real rows"
@@ -343,7 +343,7 @@ def test_save_mesh_failure_keeps_the_old_file(suffix, tmp_path, monkeypatch):
     path = save_mesh(old, tmp_path / f"mesh{suffix}")
     before = path.read_bytes()
 
-    def half_text(mesh, p, sfx):
+    def half_text(v, f, p, sfx):
         Path(p).write_text("OFF\n3 1 0\n0 0")
         raise OSError(errno.ENOSPC, "No space left on device")
 

@@ -1,4 +1,4 @@
-"""``meshmark leaderboard`` (bench.leaderboard, bench.htmlpage) on small real runs made here.
+"""``meshmark leaderboard`` (bench.report.leaderboard, bench.report.htmlpage) on small real runs made here.
 
 Two runs on ``pymeshlab:cow`` with ``average_normal`` and ``cho2007_mean`` (16 bits): one
 uncalibrated, one calibrated to d_MRMS (as ``configs/wang2010-quick.yaml``). The ranking is checked
@@ -21,7 +21,7 @@ import pytest
 
 from bench.api import run
 from bench.cli import main
-from bench.leaderboard import NOTE_ONE, NOTE_UNCALIBRATED, write_leaderboard
+from bench.report.leaderboard import NOTE_ONE, NOTE_UNCALIBRATED, write_leaderboard
 
 GEOMETRY = ("noise", "smoothing", "quantization", "subdivision", "simplification")  # Wang et al. 2010's
 ATTACKS = [
@@ -58,7 +58,7 @@ def runs(tmp_path_factory):
 
 
 def _expected(csv_path: Path) -> pd.DataFrame:
-    """Independent of bench.report: mean over the geometry levels of the level means of BER (1 - rho
+    """Independent of bench.report.run_report: mean over the geometry levels of the level means of BER (1 - rho
     for a zero-bit setting), per label; and per family."""
     d = pd.read_csv(csv_path)
     d = d[(d["status"] == "ok") & (d["hypothesis"].fillna("h1") == "h1") & d["attack_family"].isin(GEOMETRY)].copy()

@@ -133,7 +133,7 @@ def test_degenerate_meshes_match_mepp2(name):
     1e-9). nonmanifold: MEPP2's reader gives the fins' corners new copies (648 vertices); 0.4 %
     remains (not traced further; within the reference tolerance).
     """
-    from bench.metrics.msdm2 import mepp2_surface
+    from bench.metrics.mepp2_surface import mepp2_surface
 
     v, f, vc, fc = degenerate_cases()[name]
     d2o, o2d, nv, nf = MEPP2_DEGENERATE[name]
@@ -152,10 +152,10 @@ def test_degenerate_meshes_match_mepp2(name):
 def test_zero_area_face_zeroes_curvature():
     """The vertices whose curvature neighbourhood holds an edge of a zero-area face get 0 (MEPP2:
     a NaN tensor); the rest keep a positive curvature on the bumpy sphere."""
-    from bench.metrics.msdm2 import _Prep
+    from bench.metrics.curvature import PreparedMesh
 
     v, f, _, _ = degenerate_cases()["zero_area"]
-    p = _Prep(v, f)
+    p = PreparedMesh(v, f)
     r = 0.002 * p.maxdim
     k = p.curvatures([r])[r]
     flat = np.flatnonzero(np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1) == 0)
@@ -170,7 +170,7 @@ def test_zero_area_face_zeroes_curvature():
 def test_mepp2_reader_copies_on_dragon_qem50():
     """MEPP2's reader reports '77 vertices duplicated' and 25087 vertices / 50000 faces for
     dragon__qem50.off (non-manifold edges and 19 duplicate faces); the quantized copies need none."""
-    from bench.metrics.msdm2 import mepp2_surface
+    from bench.metrics.mepp2_surface import mepp2_surface
 
     v, f = _load(REF / "pairs" / "dragon__qem50.off")
     v2, f2, copied = mepp2_surface(v, f)

@@ -23,10 +23,10 @@ import pytest
 
 from attacks.registry import ATTACKS, get_attack
 from bench.cli import main
-from bench.config import load_config
-from bench.results import TIMING_COLUMNS, rows_to_csv
-from bench.runner import make_plan
-from bench.sweep import execute
+from bench.sweep.config import load_config
+from bench.sweep.results import TIMING_COLUMNS, rows_to_csv
+from bench.sweep.runner import make_plan
+from bench.sweep.driver import execute
 from watermark import plugins
 from watermark.base import METHODS, ORIGINS, Method, get_method, list_methods, register_method
 from watermark.errors import ConfigError

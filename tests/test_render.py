@@ -1,8 +1,8 @@
-"""The headless renderer (bench.render): deterministic, and the pixels follow the mesh."""
+"""The headless renderer (bench.report.render): deterministic, and the pixels follow the mesh."""
 import numpy as np
 import pytest
 
-from bench.render import Camera, rasterize, render
+from bench.report.render import Camera, rasterize, render
 from watermark.mesh import Mesh
 
 

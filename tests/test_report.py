@@ -6,9 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench import report
+from bench.report import run_report as report
 from bench.cli import main
-from bench.results import read_results
+from bench.sweep.results import read_results
 
 TINY = """
 name: tiny

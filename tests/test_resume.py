@@ -1,4 +1,4 @@
-"""Issue 7, resume: the cell store under OUT/cells (bench.store) and ``meshmark run`` on an existing folder.
+"""Issue 7, resume: the cell store under OUT/cells (bench.sweep.store) and ``meshmark run`` on an existing folder.
 
 Every finished cell is durable as soon as it finishes; a resumed run skips the stored cells (a
 fully stored group is not even embedded), reruns exactly the cells whose inputs changed, retries
@@ -19,14 +19,14 @@ from pathlib import Path
 
 import pytest
 
-from bench import executors
-from bench import store as store_mod
+from bench.sweep import executors
+from bench.sweep import store as store_mod
 from bench.cli import main
-from bench.config import load_config
-from bench.results import rows_to_csv
-from bench.results import COLUMNS, TIMING_COLUMNS
-from bench.runner import make_plan
-from bench.sweep import execute
+from bench.sweep.config import load_config
+from bench.sweep.results import rows_to_csv
+from bench.sweep.results import COLUMNS, TIMING_COLUMNS
+from bench.sweep.runner import make_plan
+from bench.sweep.driver import execute
 
 MESHMARK = Path(sys.executable).with_name("meshmark")
 

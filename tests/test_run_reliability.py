@@ -24,8 +24,8 @@ from pathlib import Path
 import pytest
 
 from bench.cli import main
-from bench.results import atomic_write, safe_name
-from bench.store import LOCK_NAME, OutputLock, StoreWarning
+from bench.sweep.results import atomic_write, safe_name
+from bench.sweep.store import LOCK_NAME, OutputLock, StoreWarning
 
 VENV_BIN = Path(sys.executable).parent
 
@@ -64,7 +64,7 @@ def test_a_second_run_on_the_same_folder_is_refused_naming_the_first(tmp_path, c
     out = tmp_path / "out"
     out.mkdir()
     holder = subprocess.Popen([sys.executable, "-c", (
-        "import sys, time; from bench.store import OutputLock\n"
+        "import sys, time; from bench.sweep.store import OutputLock\n"
         f"with OutputLock({str(out)!r}):\n    print('held', flush=True); time.sleep(60)\n")],
         stdout=subprocess.PIPE, text=True)
     try:

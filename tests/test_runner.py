@@ -1,13 +1,13 @@
-"""The sweep runner with and without null-hypothesis runs (bench.runner, bench.config)."""
+"""The sweep runner with and without null-hypothesis runs (bench.sweep.runner, bench.sweep.config)."""
 import textwrap
 
 import pytest
 
-from bench.config import derive_wrong_keys, load_config
-from bench.results import rows_to_csv
-from bench.results import COLUMNS, TIMING_COLUMNS
-from bench.runner import make_plan
-from bench.sweep import execute
+from bench.sweep.config import derive_wrong_keys, load_config
+from bench.sweep.results import rows_to_csv
+from bench.sweep.results import COLUMNS, TIMING_COLUMNS
+from bench.sweep.runner import make_plan
+from bench.sweep.driver import execute
 from watermark.errors import ConfigError
 
 TINY = """

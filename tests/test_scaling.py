@@ -19,14 +19,14 @@ import pytest
 
 from attacks import apply_attack
 from attacks.registry import ATTACKS, attack
-from bench import executors
+from bench.sweep import executors
 from bench.cli import main
-from bench.config import load_config
+from bench.sweep.config import load_config
 from bench.metrics.distance import surface_distance
-from bench.results import rows_to_csv
-from bench.results import COLUMNS, TIMING_COLUMNS
-from bench.runner import make_plan
-from bench.sweep import execute
+from bench.sweep.results import rows_to_csv
+from bench.sweep.results import COLUMNS, TIMING_COLUMNS
+from bench.sweep.runner import make_plan
+from bench.sweep.driver import execute
 from watermark.mesh import Mesh, load_mesh
 from watermark.params import Param
 

@@ -16,12 +16,13 @@ import trimesh
 
 from attacks import apply_attack
 from bench.cli import main as cli_main
-from bench.runner import Group, embed_group
+from bench.sweep.runner import Group, embed_group
 from watermark.align import vertex_permutation
 from watermark.base import get_method
 from watermark.errors import EmbeddingError, MeshmarkError
 from watermark.frame import frame_condition
-from watermark.mesh import Mesh, clean_arrays, load_mesh, save_mesh
+from watermark.mesh import Mesh, load_mesh, save_mesh
+from watermark.mesh_arrays import clean_arrays
 from watermark.selfcheck import check_embedding, stored
 
 METHODS = ("average_normal", "cho2007_mean", "cho2007_variance")

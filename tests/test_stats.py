@@ -1,4 +1,4 @@
-"""Detection statistics: the paper's null distribution, ROC/AUC, thresholds (bench.stats)."""
+"""Detection statistics: the paper's null distribution, ROC/AUC, thresholds (bench.report.stats)."""
 import math
 
 import numpy as np
@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 from scipy.stats import binom, norm
 
-from bench import stats
+from bench.report import stats
 
 
 # -- the null distribution of the paper's correlation detector --------------------------------------

@@ -14,7 +14,7 @@ import trimesh
 
 from attacks import apply_attack
 from conftest import SIMILARITIES, shared_path
-from watermark import wang2011 as w
+from watermark import cylinder_cells, volume_moments
 from watermark.base import get_method, payload_from_key
 from watermark.errors import ParameterError
 from watermark.mesh import Mesh, load_mesh
@@ -51,7 +51,7 @@ def test_registered_blind_with_float_strength(method):
 
 
 def test_volume_moments_match_trimesh_mass_properties(cow):
-    vol, m1, m2 = w.volume_moments(cow.vertices, cow.faces)
+    vol, m1, m2 = volume_moments.volume_moments(cow.vertices, cow.faces)
     t = trimesh.Trimesh(cow.vertices, cow.faces, process=False)
     assert vol == pytest.approx(t.volume, rel=1e-10)
     c = m1 / vol
@@ -67,28 +67,28 @@ def test_third_moment_of_unit_cube_by_hand():
     v = box.vertices + 0.5
     f = box.faces
     vol = np.einsum("ij,ij->i", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])) / 6.0
-    assert np.allclose(w.third_moments(v, f, vol), 0.25)
+    assert np.allclose(volume_moments.third_moments(v, f, vol), 0.25)
     v0 = box.vertices
     vol0 = np.einsum("ij,ij->i", v0[f[:, 0]], np.cross(v0[f[:, 1]], v0[f[:, 2]])) / 6.0
-    assert np.allclose(w.third_moments(v0, f, vol0), 0.0, atol=1e-15)
+    assert np.allclose(volume_moments.third_moments(v0, f, vol0), 0.0, atol=1e-15)
 
 
 def test_canonical_pose_is_similarity_invariant(cow):
-    f0 = w.normalise(cow.vertices, cow.faces, "major")
+    f0 = volume_moments.normalise(cow.vertices, cow.faces, "major")
     u0 = f0.to_frame(cow.vertices)
-    assert np.allclose(w.volume_moments(u0, cow.faces)[0] * f0.sign, 1.0)
+    assert np.allclose(volume_moments.volume_moments(u0, cow.faces)[0] * f0.sign, 1.0)
     for seed, (name, kw) in enumerate(SIMILARITIES[:-1]):
         t = apply_attack(name, cow, seed=seed, **kw)
-        f1 = w.normalise(t.vertices, t.faces, "major")
+        f1 = volume_moments.normalise(t.vertices, t.faces, "major")
         assert np.allclose(f1.to_frame(t.vertices), u0, atol=1e-9), name
 
 
 def test_cell_moments_add_up_to_the_volume(cow):
-    f0 = w.normalise(cow.vertices, cow.faces, "major")
+    f0 = volume_moments.normalise(cow.vertices, cow.faces, "major")
     u = f0.to_frame(cow.vertices)
     for assign in ("soft", "centroid", "corners"):
-        cells = w.cut_cells(u, cow.faces, 16, 8, "sine", assign)
-        assert w.cell_moments(u, cow.faces, cells, f0.sign).sum() == pytest.approx(1.0, abs=1e-12)
+        cells = cylinder_cells.cut_cells(u, cow.faces, 16, 8, "sine", assign)
+        assert cylinder_cells.cell_moments(u, cow.faces, cells, f0.sign).sum() == pytest.approx(1.0, abs=1e-12)
 
 
 def test_record_is_small_json_and_complete(marked):
@@ -108,10 +108,10 @@ def test_embedded_moments_sit_in_their_scs_zone(marked, method):
     mesh, wm, rec = marked("cow")
     p = rec["params"]
     step = p["alpha"]
-    frame = w.normalise(wm.vertices, wm.faces, p["axis"])
+    frame = volume_moments.normalise(wm.vertices, wm.faces, p["axis"])
     u = frame.to_frame(wm.vertices)
-    cells = w.cut_cells(u, wm.faces, p["n_theta"], p["n_z"], p["mask"], p["assign"], p["quadrature"])
-    m = w.cell_moments(u, wm.faces, cells, frame.sign)[rec["cells"]]
+    cells = cylinder_cells.cut_cells(u, wm.faces, p["n_theta"], p["n_z"], p["mask"], p["assign"], p["quadrature"])
+    m = cylinder_cells.cell_moments(u, wm.faces, cells, frame.sign)[rec["cells"]]
     assert method.dithers(3, 64, step).shape == (64,)
     d = method.effective_dithers(3, p, rec["offsets"])
     b = np.asarray(rec["payload"])
@@ -119,10 +119,10 @@ def test_embedded_moments_sit_in_their_scs_zone(marked, method):
     e = (r - np.round(r)) * step
     assert np.all(np.abs(e) <= (1 - p["alpha_scs"]) * step / 2 + 2e-3 * step)
     # and the unmarked cow is not: its moments are spread over the whole cell
-    f0 = w.normalise(mesh.vertices, mesh.faces, p["axis"])
+    f0 = volume_moments.normalise(mesh.vertices, mesh.faces, p["axis"])
     u0 = f0.to_frame(mesh.vertices)
-    c0 = w.cut_cells(u0, mesh.faces, p["n_theta"], p["n_z"], p["mask"], p["assign"], p["quadrature"])
-    r0 = (w.cell_moments(u0, mesh.faces, c0, f0.sign)[rec["cells"]] - d - b * step / 2) / step
+    c0 = cylinder_cells.cut_cells(u0, mesh.faces, p["n_theta"], p["n_z"], p["mask"], p["assign"], p["quadrature"])
+    r0 = (cylinder_cells.cell_moments(u0, mesh.faces, c0, f0.sign)[rec["cells"]] - d - b * step / 2) / step
     assert np.mean(np.abs(r0 - np.round(r0)) > 0.2) > 0.3
 
 
@@ -245,13 +245,13 @@ def test_midpoint_subdivision_is_read_through_the_face_samples(marked, method, c
 
 def test_face_samples_are_the_subtriangle_centroids():
     """Level 1: the centroids of the 4 midpoint children of the triangle (0,0), (1,0), (0,1)."""
-    a, b = w.face_samples(1)
+    a, b = cylinder_cells.face_samples(1)
     got = sorted(zip(np.round(a, 12), np.round(b, 12)))
     children = [[(0, 0), (.5, 0), (0, .5)], [(.5, 0), (1, 0), (.5, .5)], [(0, .5), (.5, .5), (0, 1)],
                 [(.5, 0), (.5, .5), (0, .5)]]
     want = sorted((round(np.mean([p[0] for p in c]), 12), round(np.mean([p[1] for p in c]), 12)) for c in children)
     assert got == want
-    assert len(w.face_samples(2)[0]) == 16
+    assert len(cylinder_cells.face_samples(2)[0]) == 16
 
 
 def test_distortion_is_proportional_to_alpha(method, cow):

@@ -64,9 +64,9 @@ def test_steps_install_run_compare_and_upload(workflow):
 
 
 def test_config_and_baseline_exist_and_match_the_plan():
-    from bench.compare import read_cells
-    from bench.config import load_config
-    from bench.runner import make_plan
+    from bench.report.compare import read_cells
+    from bench.sweep.config import load_config
+    from bench.sweep.runner import make_plan
 
     cfg, _ = load_config(CONFIG)
     plan = make_plan(cfg, CONFIG)

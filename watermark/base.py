@@ -11,7 +11,7 @@ a black box to the harness apart from it. It is a JSON-serialisable dict (``chec
 
 - ``method`` (str, required): the method's registered name; ``meshmark extract`` dispatches on it.
 - ``key`` (int, required): the stego-key of the embedding. The harness *replaces* it with a wrong
-  key for the ``h0_wrong_key`` null runs (``bench.runner``), so extraction must derive everything
+  key for the ``h0_wrong_key`` null runs (``bench.sweep.runner``), so extraction must derive everything
   keyed from ``record["key"]`` and nothing from a copy elsewhere in the record.
 - ``payload`` (list of 0/1, or None for a zero-bit watermark; required): the embedded bits;
   extraction compares with it (it stays the true payload in wrong-key runs).
@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any, Callable, ClassVar, Sequence
+from typing import Any, ClassVar, Sequence
 
 import numpy as np
 

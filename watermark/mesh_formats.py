@@ -12,14 +12,9 @@ import re
 import struct
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from .errors import MeshError
-
-if TYPE_CHECKING:  # the writers take a Mesh; watermark.mesh imports this module
-    from .mesh import Mesh
 
 
 def plural(n: int, word: str, many: str | None = None) -> str:
@@ -339,9 +334,9 @@ def _read_with_trimesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return v, f.astype(np.int64)
 
 
-def write_text_mesh(mesh: Mesh, path: Path, suffix: str) -> None:
-    """OFF or OBJ text; ``%.17g`` is the shortest fixed format that round-trips any float64."""
-    v, f = mesh.vertices, mesh.faces
+def write_text_mesh(v: np.ndarray, f: np.ndarray, path: Path, suffix: str) -> None:
+    """OFF or OBJ text of vertices ``v`` and triangles ``f``; ``%.17g`` is the shortest fixed
+    format that round-trips any float64."""
     with open(path, "w") as fh:
         if suffix == ".off":
             fh.write(f"OFF\n{len(v)} {len(f)} 0\n")
@@ -355,11 +350,10 @@ def write_text_mesh(mesh: Mesh, path: Path, suffix: str) -> None:
 _PLY_FACE = np.dtype([("n", "u1"), ("idx", "<i4", (3,))])
 
 
-def ply_bytes(mesh: Mesh) -> bytes:
+def ply_bytes(v: np.ndarray, f: np.ndarray, where: str = "mesh") -> bytes:
     """Binary little-endian PLY with float64 (``double``) vertex properties and int32 indices."""
-    v, f = mesh.vertices, mesh.faces
     if len(v) > np.iinfo(np.int32).max:
-        raise MeshError(f"{mesh.name}: {len(v)} vertices do not fit PLY int32 indices")
+        raise MeshError(f"{where}: {len(v)} vertices do not fit PLY int32 indices")
     header = ("ply\nformat binary_little_endian 1.0\ncomment written by meshmark (float64 coordinates)\n"
               f"element vertex {len(v)}\nproperty double x\nproperty double y\nproperty double z\n"
               f"element face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n")
@@ -369,12 +363,11 @@ def ply_bytes(mesh: Mesh) -> bytes:
     return header.encode("ascii") + v.astype("<f8").tobytes() + faces.tobytes()
 
 
-def warn_if_float32_rounds(mesh: Mesh, path: Path) -> None:
-    """STL only: refuse coordinates float32 cannot hold (they would be written as inf), warn when
-    rounding to float32 changes any coordinate."""
+def warn_if_float32_rounds(v: np.ndarray, path: Path) -> None:
+    """STL only: refuse coordinates ``v`` float32 cannot hold (they would be written as inf), warn
+    when rounding to float32 changes any coordinate."""
     import warnings
 
-    v = mesh.vertices
     big, top = float(np.abs(v).max()), float(np.finfo(np.float32).max)
     if big > top:
         raise MeshError(f"{path}: coordinates up to {big:.3g} exceed float32's range ({top:.3g}), which is "

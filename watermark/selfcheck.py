@@ -10,7 +10,7 @@ and what to change when the read-back is not perfect. Where it is wired in:
 - ``meshmark embed`` (``bench/cli.py``): after the mesh and record are written, both are read
   back from their files (``storage="float64"``: the file itself did the rounding); on failure
   both files are deleted and the command exits 2 with that line. ``--no-check`` skips it.
-- the sweep (``bench/runner.py``, ``embed_group``): after embedding and calibration, with the
+- the sweep (``bench/sweep/runner.py``, ``embed_group``): after embedding and calibration, with the
   storage of the format the run writes its meshes in (:func:`storage_for`, PLY); a failure is an
   ``embed:`` error row for the whole group, never a watermarked mesh.
 

@@ -23,7 +23,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .mesh import Mesh, cross_rows, unit_rows
+from .mesh import Mesh
+
+from .mesh_arrays import cross_rows, unit_rows
 
 #: key of the per-mesh cache in the Mesh's ``__dict__`` (where ``functools.cached_property`` keeps its values)
 _CACHE = "_topology_cache"

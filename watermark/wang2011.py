@@ -64,205 +64,20 @@ outline's "moment far enough from a cell boundary" is left to the SCS zone). ``r
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from .base import (ExtractionResult, Method, check_payload, correlation, correlation_p_value, key_rng,
                    payload_from_key, register_method)
+from .cylinder_cells import Cells, cell_moments, cut_cells
 from .errors import MeshError, ParameterError
 from .mesh import Mesh
 from .params import Param
+from .volume_moments import face_terms, triple_product, normalise, third_moments, volume_moments
 
 RECORD_VERSION = 1
 CELL_TAG = 2011    # key stream of the cell permutation
 DITHER_TAG = 2012  # key stream of the SCS dithers
 ZONE_SLACK = 1e-3  # a moment within (1 - alpha_scs) Delta / 2 + ZONE_SLACK Delta of Q_b counts as on target
-
-
-def _triple(a, b, c) -> np.ndarray:
-    return np.einsum("ij,ij->i", a, np.cross(b, c))
-
-
-def volume_moments(v: np.ndarray, f: np.ndarray):
-    """Volume, first-order (3,) and second-order (3, 3) moments about the origin (R1).
-
-    Signed: an inward-oriented surface gives a negative volume (and moments of the same sign).
-    """
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    vol = _triple(a, b, c) / 6.0
-    s = a + b + c
-    m1 = (vol[:, None] * s).sum(axis=0) / 4.0
-    sq = np.einsum("fi,fj->ij", vol[:, None] * a, a) + np.einsum("fi,fj->ij", vol[:, None] * b, b) \
-        + np.einsum("fi,fj->ij", vol[:, None] * c, c) + np.einsum("fi,fj->ij", vol[:, None] * s, s)
-    return float(vol.sum()), m1, sq / 20.0
-
-
-def third_moments(u: np.ndarray, f: np.ndarray, vol: np.ndarray) -> np.ndarray:
-    """(3,) integral of x_k^3 over the solid for each axis k, from face volumes ``vol`` (R1)."""
-    x, y, z = u[f[:, 0]], u[f[:, 1]], u[f[:, 2]]
-    h3 = (x ** 3 + y ** 3 + z ** 3 + x * x * (y + z) + y * y * (x + z) + z * z * (x + y) + x * y * z)
-    return (vol[:, None] * h3).sum(axis=0) / 20.0
-
-
-@dataclass
-class Frame:
-    """The canonical pose (R2): u = (X - centre) @ axes.T / scale; ``sign`` makes the volume positive."""
-
-    centre: np.ndarray
-    axes: np.ndarray   # rows: x, y, z of the cylinder frame (z = the chosen principal axis)
-    scale: float
-    sign: float
-
-    def to_frame(self, x: np.ndarray) -> np.ndarray:
-        return (x - self.centre) @ self.axes.T / self.scale
-
-    def to_world(self, u: np.ndarray) -> np.ndarray:
-        return u @ self.axes * self.scale + self.centre
-
-
-def normalise(mesh_vertices: np.ndarray, faces: np.ndarray, axis: str) -> Frame:
-    """R2 on the given vertex positions; raises MeshError when the volume vanishes."""
-    v = np.asarray(mesh_vertices, dtype=np.float64)
-    # moments about the vertex centroid, not the world origin: the same solid, but a model far from
-    # the origin (a similarity with a large offset) would lose its second moments to cancellation
-    # (m2 / vol - centre centre^T with |centre| >> size); R2 is translation invariant either way
-    origin = v.mean(axis=0)
-    vol, m1, m2 = volume_moments(v - origin, faces)
-    size = float(np.abs(v - origin).max()) or 1.0
-    if not abs(vol) > 1e-12 * size ** 3:
-        raise MeshError("wang2011_moments: the mesh encloses no volume (open, flat or self-cancelling surface)")
-    local = m1 / vol
-    centre = origin + local
-    cov = m2 / vol - np.outer(local, local)
-    evals, evecs = np.linalg.eigh(cov)
-    axes = evecs[:, ::-1].T.copy()            # descending: major, middle, minor
-    scale = abs(vol) ** (1.0 / 3.0)
-    u = (v - centre) @ axes.T / scale
-    fvol = _triple(u[faces[:, 0]], u[faces[:, 1]], u[faces[:, 2]]) / 6.0
-    sign = 1.0 if fvol.sum() > 0 else -1.0
-    third = sign * third_moments(u, faces, fvol)
-    axes[third < 0] *= -1.0
-    # cylinder frame rows (x, y, z): z is the principal axis, x, y the other two in order
-    order = [1, 2, 0] if axis == "major" else [0, 1, 2]
-    axes = axes[order]
-    u = (v - centre) @ axes.T / scale
-    fvol = _triple(u[faces[:, 0]], u[faces[:, 1]], u[faces[:, 2]]) / 6.0
-    sign = 1.0 if fvol.sum() > 0 else -1.0  # det(axes) may be -1: the orientation sign follows
-    return Frame(centre, axes, scale, sign)
-
-
-@dataclass
-class Cells:
-    """The cylindrical cells of a pose (R3)."""
-
-    n_theta: int
-    n_z: int
-    lo: float                # z range of the cells: the vertices' extent along the axis
-    width: float
-    assign: str              # soft: bilinear weights of the face centroid about the cell centres;
-                             # centroid: all to its centroid's cell; corners: 1/3 to each corner's cell
-    vertex_cell: np.ndarray  # (n,) cell each vertex lies in
-    corner_cell: np.ndarray  # (m, 3) cell of each face's corners
-    mask: np.ndarray         # (n,) mask weight of each vertex in its cell (R5)
-    samples: tuple = (np.array([1 / 3]), np.array([1 / 3]))  # (a, b): face points c0 + a e1 + b e2 (soft)
-
-    @property
-    def n_cells(self) -> int:
-        return self.n_theta * self.n_z
-
-    def locate(self, p: np.ndarray):
-        """Cell of each point and its fractional position (f_theta, f_z) in [0, 1] in that cell."""
-        t = (np.arctan2(p[:, 1], p[:, 0]) + np.pi) / (2 * np.pi) * self.n_theta
-        s = (p[:, 2] - self.lo) / self.width * self.n_z
-        ct = np.floor(t).astype(np.int64)
-        cz = np.floor(s).astype(np.int64)
-        ft, fz = t - ct, s - cz
-        ct %= self.n_theta
-        fz = np.where(cz >= self.n_z, 1.0, fz)
-        cz = np.clip(cz, 0, self.n_z - 1)
-        return cz * self.n_theta + ct, ft, np.clip(fz, 0.0, 1.0)
-
-    def assignment(self, corners: np.ndarray, f_idx: np.ndarray | None = None):
-        """(k, j) cells and weights that faces with corner positions ``corners`` (k, 3, 3) give
-        their moment to; computed from the current positions (a moved centroid moves its weights)."""
-        if self.assign == "corners":
-            cc = self.corner_cell if f_idx is None else self.corner_cell[f_idx]
-            return cc, np.full(cc.shape, 1.0 / 3.0)
-        if self.assign == "centroid":
-            return self.locate(corners.mean(axis=1))[0][:, None], np.ones((len(corners), 1))
-        a, b = self.samples
-        c0 = corners[:, 0]
-        g = (c0[:, None, :] + a[None, :, None] * (corners[:, 1] - c0)[:, None, :]
-             + b[None, :, None] * (corners[:, 2] - c0)[:, None, :]).reshape(-1, 3)
-        idx, wgt = self._bilinear(g)
-        k, n_s = len(corners), len(a)
-        return idx.reshape(k, 4 * n_s), wgt.reshape(k, 4 * n_s) / n_s
-
-    def _bilinear(self, g: np.ndarray):
-        """The 4 cells around each point and its bilinear weights about their centres."""
-        nt, nz = self.n_theta, self.n_z
-        t = (np.arctan2(g[:, 1], g[:, 0]) + np.pi) / (2 * np.pi) * nt - 0.5
-        s = np.clip((g[:, 2] - self.lo) / self.width * nz - 0.5, 0.0, nz - 1.0)
-        t0, s0 = np.floor(t), np.minimum(np.floor(s), max(nz - 2, 0))
-        a, b = t - t0, s - s0
-        t0 = t0.astype(np.int64) % nt
-        s0 = s0.astype(np.int64)
-        t1, s1 = (t0 + 1) % nt, np.minimum(s0 + 1, nz - 1)
-        b = np.where(s1 == s0, 0.0, b)
-        idx = np.stack([s0 * nt + t0, s0 * nt + t1, s1 * nt + t0, s1 * nt + t1], axis=1)
-        return idx, np.stack([(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b], axis=1)
-
-
-def face_samples(level: int) -> tuple[np.ndarray, np.ndarray]:
-    """Centroids of the 4^level triangles of the regular subdivision of a face, as (a, b) with
-    point = c0 + a (c1 - c0) + b (c2 - c0): the face is split as midpoint subdivision splits it, so
-    a face and its 4 midpoint children share their sample points one level apart."""
-    n = 2 ** level
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    up = i + j <= n - 1
-    down = i + j <= n - 2
-    a = np.r_[(i[up] + 1 / 3) / n, (i[down] + 2 / 3) / n]
-    b = np.r_[(j[up] + 1 / 3) / n, (j[down] + 2 / 3) / n]
-    return a, b
-
-
-def cut_cells(u: np.ndarray, faces: np.ndarray, n_theta: int, n_z: int, mask: str, assign: str,
-              quadrature: int = 0) -> Cells:
-    """R3 on canonical coordinates ``u``: the grid, each vertex's cell and mask weight (R5)."""
-    z = u[:, 2]
-    lo, hi = float(z.min()), float(z.max())
-    cells = Cells(n_theta, n_z, lo, (hi - lo) or 1.0, assign, np.zeros(0, np.int64), np.zeros((0, 3), np.int64),
-                  np.zeros(0))
-    vc, ft, fz = cells.locate(u)
-    cells.vertex_cell = vc
-    cells.corner_cell = vc[faces]
-    cells.mask = np.sin(np.pi * ft) * np.sin(np.pi * fz) if mask == "sine" else np.ones(len(u))
-    cells.samples = face_samples(quadrature)
-    return cells
-
-
-def cell_moments(u: np.ndarray, faces: np.ndarray, cells: Cells, sign: float) -> np.ndarray:
-    """(n_cells,) zero-order moment of every cell: signed tetrahedron volumes of its faces (R4)."""
-    corners = u[faces]
-    vol = sign * _triple(corners[:, 0], corners[:, 1], corners[:, 2]) / 6.0
-    idx, wgt = cells.assignment(corners)
-    return np.bincount(idx.ravel(), weights=(wgt * vol[:, None]).ravel(), minlength=cells.n_cells)
-
-
-def _face_terms(x: np.ndarray, with_globals: bool) -> np.ndarray:
-    """(k, 1 [+ 10]) per-face terms of faces given by their corners (k, 3, 3): the tetrahedron
-    volume [, and its contributions to volume, first-order (3), off-diagonal second-order (3) and
-    axial third-order (3) moments] (R1; unsigned: the caller applies the orientation sign)."""
-    a, b, c = x[:, 0], x[:, 1], x[:, 2]
-    vol = _triple(a, b, c) / 6.0
-    if not with_globals:
-        return vol[:, None]
-    s = a + b + c
-    sec = [(vol / 20.0) * (a[:, i] * a[:, j] + b[:, i] * b[:, j] + c[:, i] * c[:, j] + s[:, i] * s[:, j])
-           for i, j in ((0, 1), (0, 2), (1, 2))]
-    h3 = a ** 3 + b ** 3 + c ** 3 + a * a * (b + c) + b * b * (a + c) + c * c * (a + b) + a * b * c
-    return np.column_stack([vol, vol, vol[:, None] * s / 4.0, *sec, vol[:, None] * h3 / 20.0])
 
 
 def lattice_point(m: np.ndarray, bits: np.ndarray, dither: np.ndarray, step: float) -> np.ndarray:
@@ -375,7 +190,7 @@ class Wang2011(Method):
             out = cell_moments(x, faces, cells, frame.sign)[read_cells]
             if with_globals:
                 vol, m1, m2 = volume_moments(x, faces)
-                fvol = _triple(x[faces[:, 0]], x[faces[:, 1]], x[faces[:, 2]]) / 6.0
+                fvol = triple_product(x[faces[:, 0]], x[faces[:, 1]], x[faces[:, 2]]) / 6.0
                 g = frame.sign * np.r_[vol, m1, m2[0, 1], m2[0, 2], m2[1, 2], third_moments(x, faces, fvol)]
                 out = np.r_[out, g]
             return out, x
@@ -410,7 +225,7 @@ class Wang2011(Method):
             factor = np.where(mine, grow[corners], 1.0)
             x1[..., 0] *= factor
             x1[..., 1] *= factor
-            t0, t1 = _face_terms(x0, with_globals), _face_terms(x1, with_globals)
+            t0, t1 = face_terms(x0, with_globals), face_terms(x1, with_globals)
             d = frame.sign * (t1 - t0)
             c0, w0 = cells.assignment(x0, fj)
             c1, w1 = cells.assignment(x1, fj)

@@ -1,4 +1,4 @@
-"""Labels and Markdown for result tables; the tables themselves are built in ``bench.report``."""
+"""Labels and Markdown for result tables; the tables themselves are built in ``bench.report.run_report``."""
 from __future__ import annotations
 
 import json

@@ -47,7 +47,7 @@ def pyplot():
 def save_figure(fig, out_dir: Path, stem: str, formats) -> list[Path]:
     """``out_dir/stem.<fmt>`` for every format (PDFs without a creation date: the same bytes
     every run), then the figure is closed."""
-    from .results import safe_name
+    from bench.sweep.results import safe_name
 
     paths = []
     for fmt in formats:

@@ -9,9 +9,9 @@ Written to the output folder (CSV and Markdown for every table, ``report.md`` wi
   carries a payload, else mean rho (the header says which), and the row "average over geometry
   attacks" (:data:`GEOMETRY_FAMILIES`, every level weighted alike); ``robustness_rho``: the same
   with mean rho for every setting;
-- with null-hypothesis rows (``bench.stats``): ``detection_fpr``, ``detection_thresholds``,
+- with null-hypothesis rows (``bench.report.stats``): ``detection_fpr``, ``detection_thresholds``,
   ``detection_tpr``, ``detection_auc``;
-- plots (``plots/``): robustness per attack family (``bench.plots.plot_results``), ROC curves per
+- plots (``plots/``): robustness per attack family (``bench.report.plots.plot_results``), ROC curves per
   attack family (one panel per setting, one curve per level) and rho against the attack's
   distortion (``attack_mrms``) for the geometry attacks.
 
@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from . import stats
-from .results import atomic_write_text, read_results, safe_name
+from bench.sweep.results import atomic_write_text, read_results, safe_name
 from .tables import markdown, setting_labels
 
 #: attack families averaged in the "average over geometry attacks" row and drawn in the scatter:

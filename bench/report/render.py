@@ -231,7 +231,7 @@ def heat_scale(values) -> float:
 
 def msdm2_local(reference: Mesh, other: Mesh) -> tuple[np.ndarray, float]:
     """MSDM2 local map on ``other`` (per vertex) and the global MSDM2 (``bench.metrics.msdm2``)."""
-    from .metrics.msdm2 import msdm2
+    from bench.metrics.msdm2 import msdm2
 
     d = msdm2(other.vertices, other.faces, reference.vertices, reference.faces)
     return d["local_x"], float(d["msdm2"])

@@ -19,7 +19,7 @@ from watermark.base import Method
 from watermark.errors import MeshmarkError
 from watermark.mesh import Mesh
 
-from .metrics import measure
+from bench.metrics import measure
 
 
 @dataclass

@@ -9,19 +9,19 @@ note that its methods are not at equal distortion.
 
 Within a league, per model, a setting's **error** is the mean BER (``1 - rho`` for a zero-bit
 setting: 0 = perfect, 1 = no correlation, 2 = inverted) over the geometry attacks
-(``bench.report.GEOMETRY_FAMILIES``), every level weighted alike, exactly the "average over
-geometry attacks" row of the report's robustness table (``bench.report.robustness``, whose level
+(``bench.report.run_report.GEOMETRY_FAMILIES``), every level weighted alike, exactly the "average over
+geometry attacks" row of the report's robustness table (``bench.report.run_report.robustness``, whose level
 means are reused here); the per-family columns are the means of the same level means within a
 family. Beside it: embedding d_MRMS and MSDM2, capacity, embedding and extraction time
-(``bench.report.baseline``) and blindness (the method's registry entry; the ``command`` method
+(``bench.report.run_report.baseline``) and blindness (the method's registry entry; the ``command`` method
 says it in its ``blind`` parameter). Settings are ranked by error, ties share a rank.
 
 Deviation from Wang et al. 2010: the benchmark reports per-attack tables and leaves the
 aggregation to the reader; the single geometry average used for the ranking is ours (the same
 average the report prints) and the per-family columns show what it hides.
 
-Outputs (all through ``bench.results.atomic_write``): ``leaderboard.md``, ``leaderboard.tex``
-(booktabs) and ``leaderboard.html``, one self-contained page (``bench.htmlpage``): sortable tables,
+Outputs (all through ``bench.sweep.results.atomic_write``): ``leaderboard.md``, ``leaderboard.tex``
+(booktabs) and ``leaderboard.html``, one self-contained page (``bench.report.htmlpage``): sortable tables,
 the Wang tables per model, the robustness curves per family, the robustness-vs-distortion scatter
 and a shaded rendering of each setting's watermarked model with its MSDM2 local map. The
 renderings embed again with the setting's first key, from the manifest's model path and the row's
@@ -42,8 +42,8 @@ import pandas as pd
 from watermark.errors import MeshmarkError
 
 from . import stats
-from .report import AVERAGE_ROW, GEOMETRY_FAMILIES, baseline, prepare, robustness, winners
-from .results import atomic_write, read_results
+from .run_report import AVERAGE_ROW, GEOMETRY_FAMILIES, baseline, prepare, robustness, winners
+from bench.sweep.results import atomic_write, read_results
 from .tables import markdown
 
 UNCALIBRATED = "uncalibrated"
@@ -69,7 +69,7 @@ class League:
     key: str  # 'mrms=0.0002', 'msdm2=0.15' or UNCALIBRATED
     title: str
     notes: list[str]
-    data: pd.DataFrame  # prepared rows (bench.report.prepare) of this league
+    data: pd.DataFrame  # prepared rows (bench.report.run_report.prepare) of this league
     ranking: pd.DataFrame
     figures: dict[str, bytes] = field(default_factory=dict)  # plot name -> PNG
     renderings: list[dict] = field(default_factory=list)
@@ -250,11 +250,11 @@ def _png(img: np.ndarray) -> bytes:
 
 
 def plots(lg: League) -> dict[str, bytes]:
-    """Robustness curves per family (``bench.plots.plot_results``) and the scatter, as PNG bytes."""
+    """Robustness curves per family (``bench.report.plots.plot_results``) and the scatter, as PNG bytes."""
     import tempfile
 
     from .plots import plot_results
-    from .report import plot_distortion_scatter
+    from .run_report import plot_distortion_scatter
 
     h1 = lg.data[lg.data["hypothesis"] == stats.H1]
     with tempfile.TemporaryDirectory() as tmp:
@@ -289,7 +289,7 @@ def _setting_mesh(sub: pd.DataFrame):
 
 def renderings(lg: League, px: int = 300, supersample: int = 2) -> list[dict]:
     """Per model: the original, then each setting's watermarked mesh shaded and its MSDM2 local map
-    (one heat scale per model, ``bench.render.heat_scale``), from the fixed view of ``meshmark paper``."""
+    (one heat scale per model, ``bench.report.render.heat_scale``), from the fixed view of ``meshmark paper``."""
     from .render import HEAT_CMAP, camera_for, heat_scale, msdm2_local, raster, render
 
     h1 = lg.data[(lg.data["hypothesis"] == stats.H1) & (lg.data["status"] == "ok")]

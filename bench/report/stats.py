@@ -5,7 +5,7 @@ from a watermarked and attacked mesh with the right key; H0 rows are the null-hy
 the runner (``h0_unwatermarked``: the same attack on the unwatermarked original; ``h0_wrong_key``:
 the attacked watermarked mesh read with a wrong key). A CSV without a ``hypothesis`` column is all
 H1. Every function groups by *method setting*, the ``setting`` column if the frame has one, else
-:func:`bench.tables.setting_labels` (model / method label [varying parameters]).
+:func:`bench.report.tables.setting_labels` (model / method label [varying parameters]).
 
 Thresholds for a target false-positive rate (FPR) come from two places:
 

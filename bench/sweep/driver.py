@@ -1,8 +1,8 @@
 """The one sweep driver below the API: every group of a plan, on an engine, through the cell store.
 
-``execute`` takes a :class:`~bench.runner.Plan` (``bench.runner.make_plan``), skips the cells
-already in the output folder's cell store (``bench.store``), hands the rest to an engine
-(``bench.executors``: this process, a local process pool, or Dask) and returns the rows in plan
+``execute`` takes a :class:`~bench.sweep.runner.Plan` (``bench.sweep.runner.make_plan``), skips the cells
+already in the output folder's cell store (``bench.sweep.store``), hands the rest to an engine
+(``bench.sweep.executors``: this process, a local process pool, or Dask) and returns the rows in plan
 order, whatever the engine, the worker count or the split. ``bench.api.run_sweep`` (and through it
 ``meshmark run`` and ``meshmark paper``) is the only caller outside the tests.
 """
@@ -34,7 +34,7 @@ def execute(plan: Plan, cfg: SweepConfig, jobs: int, progress: bool = True, out:
             threads: int | None = None, stats: dict | None = None) -> list[dict]:
     """Run every group (in ``jobs`` processes) and return the rows in plan order.
 
-    ``out``: the output folder; its cell store (``OUT/cells``, ``bench.store``) receives every
+    ``out``: the output folder; its cell store (``OUT/cells``, ``bench.sweep.store``) receives every
     cell as soon as it finishes, and the cells already there are not run again (unless
     ``fresh``). A group whose cells are all stored is not embedded at all. Rows read back from
     the store hold their CSV text. ``executor``: ``local`` (a process pool) or ``dask`` (one task

@@ -14,7 +14,7 @@ import numpy as np
 
 from watermark.mesh import Mesh
 
-from .results import atomic_write
+from bench.sweep.results import atomic_write
 
 
 def scalar_colors(values: np.ndarray, cmap: str = "viridis", vmax: float | None = None) -> np.ndarray:

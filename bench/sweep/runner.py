@@ -4,8 +4,8 @@ The sweep is the product models x method settings x keys x attacks x levels x tr
 split into *groups* (one embedding each) that run in worker processes; a group's cells reuse its
 watermarked mesh. Rows come back in plan order whatever the number of workers, so the CSV is the
 same for ``--jobs 1`` and ``--jobs N`` (timing columns aside). With an output folder, every
-finished cell is stored at once under ``OUT/cells`` and a later run skips it (``bench.store``);
-groups run on a local process pool or on Dask (``bench.executors``; ``docs/scaling.md``).
+finished cell is stored at once under ``OUT/cells`` and a later run skips it (``bench.sweep.store``);
+groups run on a local process pool or on Dask (``bench.sweep.executors``; ``docs/scaling.md``).
 
 Null-hypothesis runs (config ``null_runs``, see ``docs/detection-statistics.md``): after a cell's row
 (``hypothesis = h1``) come, in this order, the same attack with the same seed applied to the
@@ -29,7 +29,7 @@ from watermark.errors import ConfigError, MeshmarkError
 from watermark.mesh import Mesh, load_mesh, load_mesh_with_report
 from watermark.plugins import PluginSource, ensure_plugins
 
-from . import metrics as metric_lib
+from bench import metrics as metric_lib
 from .config import (SweepConfig, config_plugins, derive_keys, derive_seed, derive_wrong_keys, stable_json,
                      validated_grids)
 
@@ -48,7 +48,7 @@ class Group:
     wrong_keys: tuple[int, ...] = ()  # null runs: extract the attacked mesh with these keys too
     null_unwatermarked: bool = False  # null runs: attack and extract the unwatermarked original too
     null_metrics: bool = False  # null runs: measure attack_metrics on the unwatermarked rows too
-    calibrate: dict | None = None  # strength calibration (bench.calibrate): metric, target, param, tolerance
+    calibrate: dict | None = None  # strength calibration (bench.sweep.calibrate): metric, target, param, tolerance
     plugins: tuple[PluginSource, ...] = ()  # the config's plugins: imported by every worker before the group
 
     def columns(self) -> dict:
@@ -91,7 +91,7 @@ def make_plan(cfg: SweepConfig, config_path: Path) -> Plan:
     """Validate every name and level, resolve models, and lay out groups and cells.
 
     The config's ``plugins:`` are resolved relative to it and imported here (idempotent:
-    ``bench.config.load_config`` imported them before validating); every group carries them to
+    ``bench.sweep.config.load_config`` imported them before validating); every group carries them to
     its worker."""
     base = config_path.parent
     plugins = config_plugins(cfg, config_path)
@@ -193,7 +193,7 @@ def run_group(group: Group, cells: list[Cell], embed_metrics: list[str], attack_
 
     ``on_embed(watermarked, record)`` is called after a successful embedding and
     ``on_cell(index, cell, rows, attacked)`` after each cell with the cell's rows (the cell store
-    and ``save_meshes``, ``bench.executors``); neither changes the rows."""
+    and ``save_meshes``, ``bench.sweep.executors``); neither changes the rows."""
     embedding = embed_group(group, embed_metrics)
     if embedding.watermarked is not None and on_embed is not None:
         on_embed(embedding.watermarked, embedding.record)

@@ -1,0 +1,111 @@
+"""The cylindrical cells of a canonical pose and their volume moments (Wang et al. 2011, R3-R5).
+
+Cylindrical coordinates about the principal axis cut into ``n_theta`` sectors and ``n_z`` slices;
+each face gives its tetrahedron volume to the cells around it (``assign``), each vertex has a cell
+and a deformation-mask weight. ``watermark.wang2011`` documents the readings.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .volume_moments import triple_product
+
+
+@dataclass
+class Cells:
+    """The cylindrical cells of a pose (R3)."""
+
+    n_theta: int
+    n_z: int
+    lo: float                # z range of the cells: the vertices' extent along the axis
+    width: float
+    assign: str              # soft: bilinear weights of the face centroid about the cell centres;
+                             # centroid: all to its centroid's cell; corners: 1/3 to each corner's cell
+    vertex_cell: np.ndarray  # (n,) cell each vertex lies in
+    corner_cell: np.ndarray  # (m, 3) cell of each face's corners
+    mask: np.ndarray         # (n,) mask weight of each vertex in its cell (R5)
+    samples: tuple = (np.array([1 / 3]), np.array([1 / 3]))  # (a, b): face points c0 + a e1 + b e2 (soft)
+
+    @property
+    def n_cells(self) -> int:
+        return self.n_theta * self.n_z
+
+    def locate(self, p: np.ndarray):
+        """Cell of each point and its fractional position (f_theta, f_z) in [0, 1] in that cell."""
+        t = (np.arctan2(p[:, 1], p[:, 0]) + np.pi) / (2 * np.pi) * self.n_theta
+        s = (p[:, 2] - self.lo) / self.width * self.n_z
+        ct = np.floor(t).astype(np.int64)
+        cz = np.floor(s).astype(np.int64)
+        ft, fz = t - ct, s - cz
+        ct %= self.n_theta
+        fz = np.where(cz >= self.n_z, 1.0, fz)
+        cz = np.clip(cz, 0, self.n_z - 1)
+        return cz * self.n_theta + ct, ft, np.clip(fz, 0.0, 1.0)
+
+    def assignment(self, corners: np.ndarray, f_idx: np.ndarray | None = None):
+        """(k, j) cells and weights that faces with corner positions ``corners`` (k, 3, 3) give
+        their moment to; computed from the current positions (a moved centroid moves its weights)."""
+        if self.assign == "corners":
+            cc = self.corner_cell if f_idx is None else self.corner_cell[f_idx]
+            return cc, np.full(cc.shape, 1.0 / 3.0)
+        if self.assign == "centroid":
+            return self.locate(corners.mean(axis=1))[0][:, None], np.ones((len(corners), 1))
+        a, b = self.samples
+        c0 = corners[:, 0]
+        g = (c0[:, None, :] + a[None, :, None] * (corners[:, 1] - c0)[:, None, :]
+             + b[None, :, None] * (corners[:, 2] - c0)[:, None, :]).reshape(-1, 3)
+        idx, wgt = self._bilinear(g)
+        k, n_s = len(corners), len(a)
+        return idx.reshape(k, 4 * n_s), wgt.reshape(k, 4 * n_s) / n_s
+
+    def _bilinear(self, g: np.ndarray):
+        """The 4 cells around each point and its bilinear weights about their centres."""
+        nt, nz = self.n_theta, self.n_z
+        t = (np.arctan2(g[:, 1], g[:, 0]) + np.pi) / (2 * np.pi) * nt - 0.5
+        s = np.clip((g[:, 2] - self.lo) / self.width * nz - 0.5, 0.0, nz - 1.0)
+        t0, s0 = np.floor(t), np.minimum(np.floor(s), max(nz - 2, 0))
+        a, b = t - t0, s - s0
+        t0 = t0.astype(np.int64) % nt
+        s0 = s0.astype(np.int64)
+        t1, s1 = (t0 + 1) % nt, np.minimum(s0 + 1, nz - 1)
+        b = np.where(s1 == s0, 0.0, b)
+        idx = np.stack([s0 * nt + t0, s0 * nt + t1, s1 * nt + t0, s1 * nt + t1], axis=1)
+        return idx, np.stack([(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b], axis=1)
+
+
+def face_samples(level: int) -> tuple[np.ndarray, np.ndarray]:
+    """Centroids of the 4^level triangles of the regular subdivision of a face, as (a, b) with
+    point = c0 + a (c1 - c0) + b (c2 - c0): the face is split as midpoint subdivision splits it, so
+    a face and its 4 midpoint children share their sample points one level apart."""
+    n = 2 ** level
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    up = i + j <= n - 1
+    down = i + j <= n - 2
+    a = np.r_[(i[up] + 1 / 3) / n, (i[down] + 2 / 3) / n]
+    b = np.r_[(j[up] + 1 / 3) / n, (j[down] + 2 / 3) / n]
+    return a, b
+
+
+def cut_cells(u: np.ndarray, faces: np.ndarray, n_theta: int, n_z: int, mask: str, assign: str,
+              quadrature: int = 0) -> Cells:
+    """R3 on canonical coordinates ``u``: the grid, each vertex's cell and mask weight (R5)."""
+    z = u[:, 2]
+    lo, hi = float(z.min()), float(z.max())
+    cells = Cells(n_theta, n_z, lo, (hi - lo) or 1.0, assign, np.zeros(0, np.int64), np.zeros((0, 3), np.int64),
+                  np.zeros(0))
+    vc, ft, fz = cells.locate(u)
+    cells.vertex_cell = vc
+    cells.corner_cell = vc[faces]
+    cells.mask = np.sin(np.pi * ft) * np.sin(np.pi * fz) if mask == "sine" else np.ones(len(u))
+    cells.samples = face_samples(quadrature)
+    return cells
+
+
+def cell_moments(u: np.ndarray, faces: np.ndarray, cells: Cells, sign: float) -> np.ndarray:
+    """(n_cells,) zero-order moment of every cell: signed tetrahedron volumes of its faces (R4)."""
+    corners = u[faces]
+    vol = sign * triple_product(corners[:, 0], corners[:, 1], corners[:, 2]) / 6.0
+    idx, wgt = cells.assignment(corners)
+    return np.bincount(idx.ravel(), weights=(wgt * vol[:, None]).ravel(), minlength=cells.n_cells)
