@@ -1,0 +1,50 @@
+# Smoothing lambda study: both published rows of the Wang et al. 2010 benchmark on Venus, side by side with ours
+# (issue 14; docs/benchmark-reproduction.md puts every cell beside the published one).
+# Each method runs under both protocols, its strength calibrated per key to the embedding
+# distortion the benchmark published for that method and protocol (../shared/docs/wang2010-protocol.md):
+#   Cho 2007       Perceptual: MSDM 0.19            Geometric: d_MRMS 0.012 % of the diagonal
+#   Wang 2011      Perceptual: MSDM 0.14            Geometric: d_MRMS 0.018 %
+# Our reading: the benchmark measured MSDM (2006); we calibrate MSDM2 (2011) to the same value.
+# The benchmark does not say which of Cho's two methods it ran: both are here. 64-bit payload,
+# 5 keys, the published attacks and levels (the results page publishes no simplification row).
+# meshmark run configs/wang2010-venus-lambda.yaml --jobs 1
+# Issue 22 item 2: the smoothing attack alone at the published iteration counts, under the tool's
+# deformation factor 0.03 (Various_Processing Smoothing dialog default) and the 0.1 we used before.
+name: wang2010-venus-lambda
+output: results/wang2010-venus-lambda
+seed: 2010
+trials: 1
+jobs: 2
+models:
+  - ../../shared/models/venus_jigsaw_remesh_14303v_28602f.stl
+methods:
+  - name: cho2007_mean
+    label: cho-I-perceptual
+    params: &bits {n_bits: 64}
+    calibrate: {metric: msdm2, target: 0.19}
+  - name: cho2007_mean
+    label: cho-I-geometric
+    params: *bits
+    calibrate: {metric: mrms, target: 0.00012}
+  - name: cho2007_variance
+    label: cho-II-perceptual
+    params: *bits
+    calibrate: {metric: msdm2, target: 0.19}
+  - name: cho2007_variance
+    label: cho-II-geometric
+    params: *bits
+    calibrate: {metric: mrms, target: 0.00012}
+  - name: wang2011_moments
+    label: wang2011-perceptual
+    params: *bits
+    calibrate: {metric: msdm2, target: 0.14}
+  - name: wang2011_moments
+    label: wang2011-geometric
+    params: *bits
+    calibrate: {metric: mrms, target: 0.00018}
+keys: 5
+attacks:
+  - name: smooth_laplacian
+    levels: {lambda_: [0.03, 0.1], iterations: [5, 10, 30, 50]}
+metrics: [mrms, hausdorff, msdm2]
+attack_metrics: [mrms]
