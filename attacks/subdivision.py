@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from watermark.errors import MeshError
-from watermark.mesh import Mesh
+from watermark.mesh import Mesh, repeated_corner
 from watermark.params import Param
 
 from ._pymeshlab import run_filter
@@ -68,6 +68,8 @@ def loop_cgal3_step(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray
     a = faces.ravel()
     b = faces[:, [1, 2, 0]].ravel()
     c = faces[:, [2, 0, 1]].ravel()  # the corner opposite half-edge a -> b in its face
+    if repeated_corner(faces).any():
+        raise MeshError("subdivide_loop rule cgal3: a face repeats a vertex; CGAL's Polyhedron_3 cannot hold this mesh")
     if np.unique(a * n + b).size < 3 * m:
         raise MeshError("subdivide_loop rule cgal3: a directed edge is used twice (inconsistent "
                         "orientation or a non-manifold edge); CGAL's Polyhedron_3 cannot hold this mesh")
