@@ -3,11 +3,13 @@
     meshmark run configs/wang2010-venus.yaml      # -> results/wang2010-venus
     meshmark run configs/bin-population.yaml      # -> results/bin-population/run
     meshmark run configs/leaderboard.yaml         # -> results/leaderboard
-    python examples/benchmark_reproduction.py [--venus DIR] [--bins DIR] [--five DIR]
+    meshmark run configs/wang2010-venus-lambda.yaml --jobs 1   # -> results/wang2010-venus-lambda
+    python examples/benchmark_reproduction.py [--venus DIR] [--bins DIR] [--five DIR] [--smoothing DIR]
 
 Prints Markdown: (1) both published Venus rows of the Wang et al. 2010 benchmark beside ours,
 cell by cell, with the difference; (2) Cho's BER against the vertices per bin; (3) the
-five-method table under the Wang protocol with the winner of every attack level.
+five-method table under the Wang protocol with the winner of every attack level; (4) the smoothing
+rows under both deformation factors λ, with the mean |difference| from the page for each.
 The published values are the benchmark's results page as read in
 ``../shared/docs/wang2010-protocol.md`` (BER, mean of 5 trials).
 """
@@ -145,15 +147,41 @@ def five_methods(run: Path) -> str:
     return "\n".join(out)
 
 
+ROWS = (("cho-I", "Cho I (mean)", 0, 2), ("cho-II", "Cho II (variance)", 0, 2), ("wang2011", "Wang", 1, 3))
+
+
+def smoothing_lambda(run: Path) -> str:
+    """Per published row and λ: our smoothing BER at 5/10/30/50 iterations and the mean |ours − page|."""
+    d = _rows(run)
+    d = d[d.attack == "smooth_laplacian"].copy()
+    d["lam"] = [json.loads(lv)["lambda_"] for lv in d.level]
+    ber = d.groupby(["method_label", "lam", "x"]).ber.mean()
+    its = sorted(d.x.unique())
+    lams = sorted(d.lam.unique())
+    out = ["| row | protocol | λ | " + " | ".join(f"N = {n:g}" for n in its) + " | mean \\|ours − page\\| |",
+           "| --- | --- | ---: |" + " ---: |" * len(its) + " ---: |"]
+    for proto, col in (("perceptual", 0), ("geometric", 1)):
+        for prefix, name, pc, pg in ROWS:
+            pub = [PUBLISHED[("smooth_laplacian", n)][pc if col == 0 else pg] for n in its]
+            out.append(f"| {name} | {proto} | page | " + " | ".join(f"{p:.2f}" for p in pub) + " | |")
+            for lam in lams:
+                ours = [float(ber.loc[(f"{prefix}-{proto}", lam, n)]) for n in its]
+                mad = sum(abs(o - p) for o, p in zip(ours, pub)) / len(its)
+                out.append(f"| | | {lam:g} | " + " | ".join(f"{o:.3f}" for o in ours) + f" | {mad:.3f} |")
+    return "\n".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--venus", default="results/wang2010-venus")
     ap.add_argument("--bins", default="results/bin-population/run")
     ap.add_argument("--five", default="results/leaderboard")
+    ap.add_argument("--smoothing", default="results/wang2010-venus-lambda")
     args = ap.parse_args()
     for title, fn, path in (("Published rows beside ours", side_by_side, args.venus),
                             ("Bin population", bin_population, args.bins),
-                            ("Five methods, the Wang protocol", five_methods, args.five)):
+                            ("Five methods, the Wang protocol", five_methods, args.five),
+                            ("Smoothing λ", smoothing_lambda, args.smoothing)):
         if (Path(path) / "results.csv").is_file():
             print(f"## {title} ({path})\n")
             print(fn(Path(path)))
