@@ -28,8 +28,10 @@ def smooth_laplacian(mesh: Mesh, rng, lambda_, iterations, fix_boundary) -> Mesh
 
     MEPP ``LaplacianSmoothing``: uniform (umbrella) weights,
     simultaneous (Jacobi) update v <- v + λ·(mean of the edge neighbours − v), ``iterations`` times;
-    vertices on a boundary edge stay fixed (``fix_boundary``, the benchmark's setting). λ is
-    *unverified* for the benchmark: 0.1 is the usual reading (MEPP's dialog default is 0.03).
+    vertices on a boundary edge stay fixed (``fix_boundary``, the benchmark's setting). λ: the
+    tool's dialog default is 0.03 (MEPP v1 ``dialSettings_Various_Processing_Smoothing.ui``); the
+    published Cho rows fit 0.1 better on our 14.3 k Venus (mean |difference| 0.05-0.07 against
+    0.11-0.20; ``docs/benchmark-reproduction.md``, "Smoothing λ"), so the ``wang2010*`` configs say 0.1.
     Not pymeshlab's ``apply_coord_laplacian_smoothing``, which has no λ and uses cotangent weights.
     Reproduces the reference pairs lap0.1x5 / lap0.1x30 bit for bit.
     """

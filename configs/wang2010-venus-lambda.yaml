@@ -1,15 +1,12 @@
-# Smoothing lambda study: both published rows of the Wang et al. 2010 benchmark on Venus, side by side with ours
-# (issue 14; docs/benchmark-reproduction.md puts every cell beside the published one).
-# Each method runs under both protocols, its strength calibrated per key to the embedding
-# distortion the benchmark published for that method and protocol (../shared/docs/wang2010-protocol.md):
-#   Cho 2007       Perceptual: MSDM 0.19            Geometric: d_MRMS 0.012 % of the diagonal
-#   Wang 2011      Perceptual: MSDM 0.14            Geometric: d_MRMS 0.018 %
-# Our reading: the benchmark measured MSDM (2006); we calibrate MSDM2 (2011) to the same value.
-# The benchmark does not say which of Cho's two methods it ran: both are here. 64-bit payload,
-# 5 keys, the published attacks and levels (the results page publishes no simplification row).
+# Smoothing λ against the Wang et al. 2010 page (issue 22, item 2): configs/wang2010-venus.yaml
+# restricted to the smoothing attack at the published iteration counts, under the tool's deformation
+# factor 0.03 (MEPP v1 Various_Processing, Smoothing dialog default) and the 0.1 of our configs.
+# Same seed, keys and calibration as wang2010-venus.yaml (its λ = 0.1 cells are that run's):
+#   Cho 2007       Perceptual: MSDM 0.19 (we calibrate MSDM2)   Geometric: d_MRMS 0.012 % of the diagonal
+#   Wang 2011      Perceptual: MSDM 0.14 (we calibrate MSDM2)   Geometric: d_MRMS 0.018 %
+# Both of Cho's methods, 64-bit payload, 5 keys. Results: docs/benchmark-reproduction.md, "Smoothing λ".
 # meshmark run configs/wang2010-venus-lambda.yaml --jobs 1
-# Issue 22 item 2: the smoothing attack alone at the published iteration counts, under the tool's
-# deformation factor 0.03 (Various_Processing Smoothing dialog default) and the 0.1 we used before.
+# python examples/benchmark_reproduction.py --smoothing results/wang2010-venus-lambda
 name: wang2010-venus-lambda
 output: results/wang2010-venus-lambda
 seed: 2010

@@ -46,6 +46,9 @@ attacks:
   - name: reorder
   - name: noise_uniform
     levels: {amplitude: [0.0005, 0.001, 0.003, 0.005]}
+  # λ = 0.1: the page's Cho rows fit it better than the tool's dialog default 0.03 on our Venus
+  # (docs/benchmark-reproduction.md, "Smoothing λ"); the tool-default variant, run by
+  # configs/wang2010-venus-lambda.yaml:  levels: {lambda_: 0.03, iterations: [5, 10, 30, 50]}
   - name: smooth_laplacian
     levels: {lambda_: 0.1, iterations: [5, 10, 30, 50]}
   - name: quantize
