@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from watermark.errors import MeshError
-from watermark.mesh import Mesh, repeated_corner
+from watermark.mesh import Mesh
+from watermark.mesh_arrays import repeated_corner
 from watermark.params import Param
 
 from ._pymeshlab import run_filter
