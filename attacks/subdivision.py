@@ -133,9 +133,10 @@ def subdivide_loop(mesh: Mesh, rng, iterations, rule) -> Mesh:
     ``rule: cgal3``: the benchmark's tool (MEPP v1 ``Various_Processing_Component.cpp`` 376-379,
     ``Loop_subdivision(*pMesh, depth)``) on the CGAL of its time: CGAL 3.5
     ``Subdivision_mask_3.h`` ``Loop_mask_3`` (lines 195-264; C_n at 242) inside
-    ``Subdivision_method_impl_3.h`` ``PTQ_1step`` (169-272; the points buffered at 220-231). Interior vertex: valence 6 → (10 S + Σ R)/16; otherwise
-    (1 − C_n) S + C_n · mean(R) with C_n = 5/8 − √(3 + 2 cos(6.283/n))/64 (CGAL fixed this to
-    Loop's squared bracket and 2π in 4.5). Interior edge: (3 (a + b) + c + d)/8. Border edge: its
+    ``Subdivision_method_impl_3.h`` ``PTQ_1step`` (169-272; the points buffered at 220-231).
+    Interior vertex: valence 6 → (10 S + Σ R)/16; otherwise (1 − C_n) S + C_n · mean(R) with
+    C_n = 5/8 − √(3 + 2 cos(6.283/n))/64 (the same in CGAL 3.2-4.4; 4.5 changed it to Loop's
+    squared bracket and 2π). Interior edge: (3 (a + b) + c + d)/8. Border edge: its
     midpoint; border vertex (PTQ_1step lets ``border_node`` replace ``vertex_node``): (x + 6 v + y)/8,
     x, y its two border neighbours. Old positions throughout (buffered, as CGAL does). Needs an
     oriented 2-manifold (CGAL's Polyhedron_3 cannot hold anything else): other input is a MeshError.
