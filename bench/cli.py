@@ -213,6 +213,11 @@ def cmd_distortion(args) -> int:
 
             write_scalar_ply(b, res["local_x"], args.local_ply, name="msdm2")
             values["local_ply"] = str(args.local_ply)
+    if args.msdm:
+        from .metrics.msdm import msdm
+
+        # MEPP v1's MSDM: ORIGINAL is its first mesh; a pair without correspondence is an error
+        values["msdm"] = float(msdm(a.vertices, a.faces, b.vertices, b.faces)["msdm"])
     print(json.dumps(values))
     return 0
 
@@ -315,10 +320,12 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--param", action="append", metavar="K=V")
     a.set_defaults(func=cmd_attack)
 
-    d = sub.add_parser("distortion", help="MRMS / Hausdorff (/ MSDM2) of OTHER against ORIGINAL; one JSON object")
+    d = sub.add_parser("distortion", help="MRMS / Hausdorff (/ MSDM2, MSDM) of OTHER against ORIGINAL; one JSON object")
     d.add_argument("original")
     d.add_argument("other")
     d.add_argument("--msdm2", action="store_true", help="also compute MSDM2 (slower)")
+    d.add_argument("--msdm", action="store_true",
+                   help="also compute MSDM (Lavoue 2006, as MEPP v1 / the Wang 2010 benchmark; needs the same vertices)")
     d.add_argument("--local-ply", metavar="PLY",
                    help="write OTHER with its per-vertex MSDM2 (OTHER projected on ORIGINAL) as a coloured PLY")
     d.set_defaults(func=cmd_distortion)

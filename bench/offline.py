@@ -40,7 +40,7 @@ from .sweep.runner import _one_line, model_cells
 
 INDEX_COLUMNS = ["id", "model", "attack", "attack_family", "level", "trial", "attack_seed", "path",
                  "n_vertices", "n_faces", "n_vertices_attacked", "attack_mrms", "attack_hausdorff",
-                 "attack_msdm2", "status", "error"]
+                 "attack_msdm2", "attack_msdm", "status", "error"]
 MESH_FORMATS = ("ply", "off", "obj", "stl")
 
 
@@ -181,7 +181,7 @@ def score(index_csv: str | Path, detections_csv: str | Path, out: str | Path, pa
                "key": key, "attack": r["attack"], "attack_family": r.get("attack_family"), "level": r["level"],
                "trial": r.get("trial"), "attack_seed": r.get("attack_seed"), "hypothesis": "h1", "extract_key": key,
                "n_vertices_attacked": r.get("n_vertices_attacked")}
-        row.update({c: r.get(c) for c in ("attack_mrms", "attack_hausdorff", "attack_msdm2")})
+        row.update({c: r.get(c) for c in ("attack_mrms", "attack_hausdorff", "attack_msdm2", "attack_msdm")})
         if r["status"] != "ok":
             row.update(status="error", error=r.get("error") or "attack: failed")
         elif r["id"] not in by_id:

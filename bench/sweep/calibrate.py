@@ -1,9 +1,10 @@
 """Strength calibration: find the strength that puts the watermarked mesh at a target distortion.
 
 The Wang et al. 2010 benchmark compares methods at a fixed embedding distortion ("Geometric":
-d_MRMS, "Perceptual": MSDM2). For any method, ``calibrate`` searches its strength parameter
-(``alpha`` by default) until the chosen metric of the watermarked mesh against the original is
-within ``tolerance`` (relative, default 2 %) of the target, per model and key.
+d_MRMS, "Perceptual": MSDM, Lavoué 2006: ``metric: msdm``; ``msdm2`` calibrates on MSDM2). For any
+method, ``calibrate`` searches its strength parameter (``alpha`` by default) until the chosen
+metric of the watermarked mesh against the original is within ``tolerance`` (relative, default
+2 %) of the target, per model and key.
 
 Search: a bracketing bisection on log(strength) (the distortion grows monotonically with the
 strength), where each step first tries the secant step of log(distortion) against log(strength)

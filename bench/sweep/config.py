@@ -20,7 +20,7 @@ from watermark.errors import ConfigError, MeshmarkError, ParameterError
 from watermark.params import Param
 from watermark.plugins import PluginError, PluginSource, ensure_plugins, plugin_sources
 
-DISTORTION_METRICS = ("mrms", "hausdorff", "msdm2")
+DISTORTION_METRICS = ("mrms", "hausdorff", "msdm2", "msdm")
 
 
 def cpu_cores() -> int:
@@ -40,7 +40,7 @@ class _Strict(BaseModel):
 class CalibrateSpec(_Strict):
     """Find the strength that puts the watermarked mesh at ``target`` (per model and key)."""
 
-    metric: Literal["mrms", "msdm2"]
+    metric: Literal["mrms", "msdm2", "msdm"]
     target: float = Field(gt=0)
     param: str = "alpha"
     tolerance: float = Field(0.02, gt=0, lt=1)
