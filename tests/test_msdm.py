@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import SHARED, read_tsv_rows
+from test_msdm2 import _noisy, _sphere  # the bumpy sphere and Wang's uniform noise
 
 from bench.metrics import measure
-from bench.metrics.msdm import msdm
+from bench.metrics.msdm import _halfedges, msdm
 from bench.metrics.msdm_kernels import _jacobi, rings
-from bench.metrics.msdm import _halfedges
 from watermark.errors import MeshError
 
 DATA = Path(__file__).resolve().parent / "data" / "msdm_mepp1"
@@ -58,23 +58,8 @@ def test_jacobi_eigenvalues():
         assert np.allclose(np.sort(np.diag(a)), np.linalg.eigvalsh(m), rtol=0, atol=1e-12)
 
 
-def _bumpy_sphere():
-    import trimesh
-
-    s = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
-    v = np.asarray(s.vertices, dtype=np.float64)
-    v = v * (1.0 + 0.08 * np.sin(5 * v[:, 0]) * np.cos(3 * v[:, 1]))[:, None]
-    return v, np.asarray(s.faces, dtype=np.int64)
-
-
-def _noisy(v, amp, seed=0):
-    rng = np.random.default_rng(seed)
-    dbar = np.linalg.norm(v - v.mean(axis=0), axis=1).mean()
-    return v + rng.uniform(-amp * dbar, amp * dbar, v.shape)
-
-
 def test_self_distance_and_growth():
-    v, f = _bumpy_sphere()
+    v, f = _sphere()
     # MEPP keeps the variance's weights in float32 and the covariance's in double: a mesh against
     # itself is not exactly 0, but far below any distortion
     assert msdm(v, f, v, f)["msdm"] < 1e-6
@@ -83,7 +68,7 @@ def test_self_distance_and_growth():
 
 
 def test_needs_correspondence():
-    v, f = _bumpy_sphere()
+    v, f = _sphere()
     with pytest.raises(MeshError, match="correspondence"):
         msdm(v, f, v[:-1], f[:-1])
     from watermark.mesh import Mesh
@@ -93,7 +78,7 @@ def test_needs_correspondence():
 
 
 def test_refuses_non_manifold_edge():
-    v, f = _bumpy_sphere()
+    v, f = _sphere()
     f2 = np.concatenate([f, f[:1]])
     with pytest.raises(MeshError, match="non-manifold"):
         msdm(v, f2, v, f2)

@@ -129,77 +129,107 @@ def _jacobi(a, u):
 
 
 @njit(cache=True, error_model="numpy")
+def _walk(c, v, ptr, nb, radius, msdm_clip, seen, stack, xs, ss, ts):
+    """The edges MEPP's sphere-bounded walk around ``c`` integrates, in its order.
+
+    Depth-first from the centre (``std::stack``; each vertex entered once, ``seen[x] == c``); from
+    an entered vertex ``a`` the ring edge to ``b`` is taken when ``a`` is the centre or
+    ``(b - a) . (a - o) > 0``, and clipped at the sphere: ``V = (b - a) * t``. ``b`` is entered when
+    the edge stays inside (``t >= 1``). ``msdm_clip`` selects ``sphere_clip_vector_MSDM`` (a
+    zero-length edge is left as it is, ``t == 0`` becomes 0.01) over the curvature's
+    ``sphere_clip_vector`` (a zero-length edge gets ``t = 0/0 = NaN``, as in MEPP). Returns
+    ``(count, xs, ss, ts)``: per edge the vertex ``a``, its ring slot and ``t`` (1 when unclipped);
+    the buffers are grown when full."""
+    ox, oy, oz = v[c, 0], v[c, 1], v[c, 2]
+    r2 = radius * radius
+    cnt = 0
+    stack[0] = c
+    top = 1
+    seen[c] = c
+    while top > 0:
+        top -= 1
+        x = stack[top]
+        px, py, pz = v[x, 0], v[x, 1], v[x, 2]
+        wx, wy, wz = px - ox, py - oy, pz - oz
+        for s in range(ptr[x], ptr[x + 1]):
+            y = nb[s]
+            vx, vy, vz = v[y, 0] - px, v[y, 1] - py, v[y, 2] - pz
+            if x != c and not (vx * wx + vy * wy + vz * wz > 0.0):
+                continue
+            qa = vx * vx + vy * vy + vz * vz
+            t, inside = 1.0, False
+            if msdm_clip and qa == 0:
+                pass
+            else:
+                qb = 2.0 * (vx * wx + vy * wy + vz * wz)
+                qc = (wx * wx + wy * wy + wz * wz) - r2
+                d = qb * qb - 4 * qa * qc
+                if d >= 0:
+                    tt = (-qb + math.sqrt(d)) / (2.0 * qa)
+                    if not tt < 0.0:
+                        if tt >= 1.0:
+                            inside = True
+                        else:
+                            t = 0.01 if (msdm_clip and tt == 0) else tt
+            if cnt == xs.shape[0]:
+                xs2, ss2, ts2 = np.empty(2 * cnt, np.int64), np.empty(2 * cnt, np.int64), np.empty(2 * cnt)
+                xs2[:cnt], ss2[:cnt], ts2[:cnt] = xs, ss, ts
+                xs, ss, ts = xs2, ss2, ts2
+            xs[cnt], ss[cnt], ts[cnt] = x, s, t
+            cnt += 1
+            if inside and seen[y] != c:
+                seen[y] = c
+                stack[top] = y
+                top += 1
+    return cnt, xs, ss, ts
+
+
+@njit(cache=True, error_model="numpy")
 def curvature(v, ptr, nb, f_in, f_out, fn, radius, coef):
     """MEPP's ``geodes_principal_curvature_per_vert`` + ``principal_curvature`` + MSDM's
     ``KmaxKmean``: per vertex ``(|k_max| + |k_min|) / 2 * coef``.
 
-    Depth-first walk from the centre (a stack, each vertex entered once); from an entered vertex
-    ``a`` the edge to ``b`` is integrated when ``a`` is the centre or ``(b - a) . (a - o) > 0``,
-    clipped at the sphere (``sphere_clip_vector``, no zero-length guard: a zero-length interior
-    edge at the centre makes the tensor NaN and the curvature 0, as in MEPP); ``b`` is entered when
-    the edge stays inside. Tensor ``sum beta/|V| V V^T / (pi r^2)``; eigenvalues by ``ValPro``,
-    sorted by decreasing absolute value (``EigSrt``)."""
+    Over the edges of ``_walk`` (curvature clip) that are not border edges: the tensor
+    ``sum beta/|V| V V^T / (pi r^2)``, ``beta = asin((n_in x n_out) . V / |V|)`` clamped
+    (``fix_sine``). A zero-length interior edge at the centre makes the tensor NaN and the
+    curvature 0, as in MEPP. Eigenvalues by ``ValPro``, sorted by decreasing absolute value
+    (``EigSrt``)."""
     n = v.shape[0]
     out = np.zeros(n)
     seen = np.full(n, -1, np.int64)
     stack = np.empty(n, np.int64)
+    xs, ss, ts = np.empty(64, np.int64), np.empty(64, np.int64), np.empty(64)
     a = np.empty((3, 3))
     u = np.empty((3, 3))
-    r2 = radius * radius
     for c in range(n):
-        ox, oy, oz = v[c, 0], v[c, 1], v[c, 2]
         for i in range(3):
             for j in range(3):
                 a[i, j] = 0.0
-        top = 0
-        stack[0] = c
-        top = 1
-        seen[c] = c
-        while top > 0:
-            top -= 1
-            x = stack[top]
-            px, py, pz = v[x, 0], v[x, 1], v[x, 2]
-            wx, wy, wz = px - ox, py - oy, pz - oz
-            for s in range(ptr[x], ptr[x + 1]):
-                y = nb[s]
-                vx, vy, vz = v[y, 0] - px, v[y, 1] - py, v[y, 2] - pz
-                if x != c and not (vx * wx + vy * wy + vz * wz > 0.0):
-                    continue
-                qa = vx * vx + vy * vy + vz * vz
-                qb = 2.0 * (vx * wx + vy * wy + vz * wz)
-                qc = (wx * wx + wy * wy + wz * wz) - r2
-                d = qb * qb - 4 * qa * qc
-                isect = True
-                if d >= 0:
-                    t = (-qb + math.sqrt(d)) / (2.0 * qa)
-                    if not t < 0.0:
-                        if t >= 1.0:
-                            isect = False
-                        else:
-                            vx, vy, vz = vx * t, vy * t, vz * t
-                if f_in[s] >= 0 and f_out[s] >= 0:
-                    ln = math.sqrt(vx * vx + vy * vy + vz * vz)
-                    n1 = fn[f_in[s]]
-                    n2 = fn[f_out[s]]
-                    cx = n1[1] * n2[2] - n1[2] * n2[1]
-                    cy = n1[2] * n2[0] - n1[0] * n2[2]
-                    cz = n1[0] * n2[1] - n1[1] * n2[0]
-                    sine = (cx * vx + cy * vy + cz * vz) / ln
-                    if sine >= 1:
-                        beta = _PI_CURV / 2
-                    elif sine <= -1:
-                        beta = -_PI_CURV / 2
-                    else:
-                        beta = math.asin(sine)
-                    co = beta / ln
-                    e = (vx, vy, vz)
-                    for i in range(3):
-                        for j in range(3):
-                            a[i, j] += co * e[i] * e[j]
-                if not isect and seen[y] != c:
-                    seen[y] = c
-                    stack[top] = y
-                    top += 1
+        cnt, xs, ss, ts = _walk(c, v, ptr, nb, radius, False, seen, stack, xs, ss, ts)
+        for e in range(cnt):
+            s = ss[e]
+            if f_in[s] < 0 or f_out[s] < 0:
+                continue
+            x, y, t = xs[e], nb[s], ts[e]
+            vx, vy, vz = (v[y, 0] - v[x, 0]) * t, (v[y, 1] - v[x, 1]) * t, (v[y, 2] - v[x, 2]) * t
+            ln = math.sqrt(vx * vx + vy * vy + vz * vz)
+            n1 = fn[f_in[s]]
+            n2 = fn[f_out[s]]
+            cx = n1[1] * n2[2] - n1[2] * n2[1]
+            cy = n1[2] * n2[0] - n1[0] * n2[2]
+            cz = n1[0] * n2[1] - n1[1] * n2[0]
+            sine = (cx * vx + cy * vy + cz * vz) / ln
+            if sine >= 1:
+                beta = _PI_CURV / 2
+            elif sine <= -1:
+                beta = -_PI_CURV / 2
+            else:
+                beta = math.asin(sine)
+            co = beta / ln
+            ev = (vx, vy, vz)
+            for i in range(3):
+                for j in range(3):
+                    a[i, j] += co * ev[i] * ev[j]
         area = _PI_CURV * radius * radius
         for i in range(3):
             for j in range(3):
@@ -232,62 +262,27 @@ def _gauss(d, dim):
 
 
 @njit(cache=True, error_model="numpy")
-def _window(c, v, ptr, nb, curv, radius, seen, stack, td, tp):
+def _samples(c, v, ptr, nb, curv, radius, seen, stack, buf, td, tp):
     """``ComputeLocalCurvatureStatistics_PerVertex``'s samples around ``c`` into ``td`` / ``tp``
-    (grown when full); returns ``(count, td, tp)``. The same walk as ``curvature`` with
-    ``sphere_clip_vector_MSDM`` (zero-length guard, ``t == 0 -> 0.01``); every integrated edge
-    gives one sample, its curvature interpolated linearly along the clipped edge."""
-    ox, oy, oz = v[c, 0], v[c, 1], v[c, 2]
-    r2 = radius * radius
-    cnt = 0
-    stack[0] = c
-    top = 1
-    seen[c] = c
-    while top > 0:
-        top -= 1
-        x = stack[top]
-        px, py, pz = v[x, 0], v[x, 1], v[x, 2]
-        wx, wy, wz = px - ox, py - oy, pz - oz
-        for s in range(ptr[x], ptr[x + 1]):
-            y = nb[s]
-            vx, vy, vz = v[y, 0] - px, v[y, 1] - py, v[y, 2] - pz
-            if x != c and not (vx * wx + vy * wy + vz * wz > 0.0):
-                continue
-            qa = vx * vx + vy * vy + vz * vz
-            len_old = math.sqrt(qa)
-            isect = True
-            if qa != 0:
-                qb = 2.0 * (vx * wx + vy * wy + vz * wz)
-                qc = (wx * wx + wy * wy + wz * wz) - r2
-                d = qb * qb - 4 * qa * qc
-                if d >= 0:
-                    t = (-qb + math.sqrt(d)) / (2.0 * qa)
-                    if not t < 0.0:
-                        if t >= 1.0:
-                            isect = False
-                        else:
-                            if t == 0:
-                                t = 0.01
-                            vx, vy, vz = vx * t, vy * t, vz * t
-            len_edge = math.sqrt(vx * vx + vy * vy + vz * vz)
-            if cnt == td.shape[0]:
-                td2 = np.empty(2 * cnt)
-                tp2 = np.empty((2 * cnt, 3))
-                td2[:cnt] = td
-                tp2[:cnt] = tp
-                td, tp = td2, tp2
-            if len_old != 0:
-                td[cnt] = (1 - len_edge / len_old) * curv[x] + len_edge / len_old * curv[y]
-                tp[cnt, 0], tp[cnt, 1], tp[cnt, 2] = px + vx, py + vy, pz + vz
-            else:
-                td[cnt] = curv[y]
-                tp[cnt, 0], tp[cnt, 1], tp[cnt, 2] = v[y, 0], v[y, 1], v[y, 2]
-            cnt += 1
-            if not isect and seen[y] != c:
-                seen[y] = c
-                stack[top] = y
-                top += 1
-    return cnt, td, tp
+    (grown when needed): one per edge of ``_walk`` (MSDM clip), the far vertex, or the clip point
+    with the curvature interpolated linearly along the edge. Returns ``(count, buf, td, tp)``."""
+    xs, ss, ts = buf
+    cnt, xs, ss, ts = _walk(c, v, ptr, nb, radius, True, seen, stack, xs, ss, ts)
+    if td.shape[0] < cnt:
+        td, tp = np.empty(xs.shape[0]), np.empty((xs.shape[0], 3))
+    for e in range(cnt):
+        x, y, t = xs[e], nb[ss[e]], ts[e]
+        vx, vy, vz = v[y, 0] - v[x, 0], v[y, 1] - v[x, 1], v[y, 2] - v[x, 2]
+        len_old = math.sqrt(vx * vx + vy * vy + vz * vz)
+        vx, vy, vz = vx * t, vy * t, vz * t
+        len_edge = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if len_old != 0:
+            td[e] = (1 - len_edge / len_old) * curv[x] + len_edge / len_old * curv[y]
+            tp[e, 0], tp[e, 1], tp[e, 2] = v[x, 0] + vx, v[x, 1] + vy, v[x, 2] + vz
+        else:
+            td[e] = curv[y]
+            tp[e, 0], tp[e, 1], tp[e, 2] = v[y, 0], v[y, 1], v[y, 2]
+    return cnt, (xs, ss, ts), td, tp
 
 
 @njit(cache=True, error_model="numpy")
@@ -346,9 +341,11 @@ def _statistics_range(c0, c1, v1, ptr1, nb1, k1, v2, ptr2, nb2, k2, radius, dim,
     st2 = np.empty(n, np.int64)
     td1, tp1 = np.empty(256), np.empty((256, 3))
     td2, tp2 = np.empty(256), np.empty((256, 3))
+    b1 = (np.empty(256, np.int64), np.empty(256, np.int64), np.empty(256))
+    b2 = (np.empty(256, np.int64), np.empty(256, np.int64), np.empty(256))
     for c in range(c0, c1):
-        m1, td1, tp1 = _window(c, v1, ptr1, nb1, k1, radius, seen1, st1, td1, tp1)
-        m2, td2, tp2 = _window(c, v2, ptr2, nb2, k2, radius, seen2, st2, td2, tp2)
+        m1, b1, td1, tp1 = _samples(c, v1, ptr1, nb1, k1, radius, seen1, st1, b1, td1, tp1)
+        m2, b2, td2, tp2 = _samples(c, v2, ptr2, nb2, k2, radius, seen2, st2, b2, td2, tp2)
         if m1 == 0 or m2 == 0:
             continue
         mu1, s1 = _moments(c, v1, td1, tp1, m1, dim)
