@@ -77,11 +77,18 @@ def test_needs_correspondence():
     assert np.isnan(measure(["msdm"], a, b)["msdm"])  # no value, not an error, in a sweep
 
 
-def test_refuses_non_manifold_edge():
+def test_refuses_what_cgal_refuses():
     v, f = _sphere()
-    f2 = np.concatenate([f, f[:1]])
-    with pytest.raises(MeshError, match="non-manifold"):
+    f2 = np.concatenate([f, f[:1]])  # a face twice: every edge of it used twice in one direction
+    with pytest.raises(MeshError, match="not manifold"):
         msdm(v, f2, v, f2)
+    # two closed surfaces sharing one vertex (two fans): CGAL's builder stops at that vertex
+    n = len(v)
+    v3 = np.concatenate([v, v + [3.0, 0, 0]])
+    f3 = np.concatenate([f, np.where(f + n == 2 * n - 1, 0, f + n)])
+    v3[0] = v3[2 * n - 1]
+    with pytest.raises(MeshError, match="not manifold"):
+        msdm(v3, f3, v3, f3)
 
 
 # --- against MEPP v1 ------------------------------------------------------------------------
@@ -130,3 +137,27 @@ def test_against_mepp1(row, tmp_path):
     if local_file.is_file():
         local = np.loadtxt(local_file)
         assert np.mean(np.abs(res["local"] - local) <= 1e-6) >= 0.99
+
+
+def test_cli_distortion_msdm(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    from watermark.mesh import Mesh, load_mesh_as_given, save_mesh
+
+    v, f = _sphere()
+    a = save_mesh(Mesh(v, f), tmp_path / "a.off")
+    b = save_mesh(Mesh(_noisy(v, 0.002), f), tmp_path / "b.off")
+    c = save_mesh(Mesh(v[:-3], f[f.max(axis=1) < len(v) - 3]), tmp_path / "c.off")
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "bench", "distortion", *map(str, args)],
+                              capture_output=True, text=True)
+
+    r = run(a, b, "--msdm")
+    assert r.returncode == 0, r.stderr
+    x, y = load_mesh_as_given(a), load_mesh_as_given(b)
+    assert json.loads(r.stdout)["msdm"] == pytest.approx(msdm(x.vertices, x.faces, y.vertices, y.faces)["msdm"])
+    r = run(a, c, "--msdm")
+    assert r.returncode == 2 and "correspondence" in r.stderr and len(r.stderr.strip().splitlines()) == 1

@@ -41,7 +41,7 @@ import numpy as np
 from watermark.errors import MeshError
 
 from . import msdm_kernels as _k
-from .msdm2 import _max_bb_size
+from .msdm2 import _max_bb_size, _problem_vertices
 
 __all__ = ["msdm", "prepare", "MsdmSurface"]
 
@@ -111,10 +111,11 @@ class MsdmSurface:
         if mepp_reader:
             v = v.astype(np.float32).astype(np.float64)
         n = len(v)
-        rep = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
-        if rep.any() or _directed_edge_clash(f, n):
-            raise MeshError("MSDM: the mesh has a repeated corner or a non-manifold / inconsistently "
-                            "oriented edge, which MEPP's polyhedron builder refuses")
+        bad = _problem_vertices(f, n)
+        if bad.any():
+            raise MeshError(f"MSDM: vertex {int(np.flatnonzero(bad)[0])} is not manifold (several fans, a "
+                            "repeated corner or a non-manifold / inconsistently oriented edge), which "
+                            "MEPP's polyhedron builder refuses or joins in an order msdm does not model")
         self.v = np.ascontiguousarray(v)
         self.f = f
         self.n = n
@@ -132,13 +133,6 @@ class MsdmSurface:
             self._curv[key] = _k.curvature(self.v, self.ptr, self.nb, self.f_in, self.f_out, self.fn,
                                            radius, coef)
         return self._curv[key]
-
-
-def _directed_edge_clash(f: np.ndarray, n: int) -> bool:
-    """True when two faces hold the same directed edge (a non-manifold or inconsistently oriented
-    edge): CGAL's builder stops with an input error there."""
-    key = f.ravel() * n + f[:, [1, 2, 0]].ravel()
-    return np.unique(key).size != key.size
 
 
 def prepare(v, f, mepp_reader: bool = True) -> MsdmSurface:
