@@ -16,7 +16,7 @@ from conftest import SHARED, read_tsv_rows
 from test_msdm2 import _noisy, _sphere  # the bumpy sphere and Wang's uniform noise
 
 from bench.metrics import measure
-from bench.metrics.msdm import _halfedges, msdm
+from bench.metrics.msdm import _halfedges, mepp_float32, msdm
 from bench.metrics.msdm_kernels import _jacobi, rings
 from watermark.errors import MeshError
 
@@ -56,6 +56,29 @@ def test_jacobi_eigenvalues():
         a, u = m.copy(), np.empty((3, 3))
         assert _jacobi(a, u)
         assert np.allclose(np.sort(np.diag(a)), np.linalg.eigvalsh(m), rtol=0, atol=1e-12)
+
+
+def test_float32_rounding_is_strtofs():
+    """MEPP parses the %.17g text into float: C's strtof, here through ctypes (glibc's is correctly
+    rounded). Quantized values have short mantissas, so many lie exactly halfway between two
+    floats, where rounding the float64 instead would round to even."""
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("needs glibc's strtof")
+    strtof = ctypes.CDLL(None).strtof
+    strtof.restype, strtof.argtypes = ctypes.c_float, [ctypes.c_char_p, ctypes.c_void_p]
+    rng = np.random.default_rng(5)
+    # a 10-bit quantization grid over a float32 bounding box (an STL's): sums of two short
+    # mantissas, often exactly halfway between two floats
+    lo, step = float(np.float32(-0.7123456789)), float(np.float32(1.3)) / 1024
+    x = lo + rng.integers(0, 1024, size=3000) * step
+    x = np.concatenate([x, rng.normal(size=1000)])
+    ref = np.array([strtof(b"%.17g" % v, None) for v in x], dtype=np.float64)
+    ours = mepp_float32(x)
+    assert np.array_equal(ours, ref)
+    assert not np.array_equal(x.astype(np.float32).astype(np.float64), ref)  # the case is real
 
 
 def test_self_distance_and_growth():

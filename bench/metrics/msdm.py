@@ -23,7 +23,8 @@ This is the metric of the Wang et al. 2010 benchmark's Perceptual protocol, not 
 Two properties of MEPP's code move the values by several per cent and are reproduced:
 
 * Its OFF reader parses coordinates into ``float`` (``mepp_reader=True`` rounds the inputs to
-  float32 the same way; exact-zero tests on degenerate faces depend on it).
+  float32 the same way, from their ``%.17g`` text, see ``mepp_float32``; exact-zero tests on
+  degenerate faces depend on it).
 * The sample order, hence the covariance pairing, follows each vertex's ring order in CGAL's
   ``Polyhedron_3``: the ring starts at the halfedge the incremental builder leaves at the vertex
   (the incoming halfedge of the last face of the file that holds it) and turns like CGAL's
@@ -48,6 +49,32 @@ __all__ = ["msdm", "prepare", "MsdmSurface"]
 RADIUS_CURVATURE = float(np.float32(0.005))  # MSDM dialog "Radius" (a QDoubleSpinBox read as float)
 RADIUS_WINDOW = 0.015
 _EXPONENT = 0.33333  # MEPP: L = pow(mean, 0.33333)
+
+
+def mepp_float32(v: np.ndarray) -> np.ndarray:
+    """The coordinates MEPP's OFF reader holds after parsing a file written with ``%.17g``
+    (meshmark's ``save_mesh``, the reference pairs): each decimal rounded to the nearest float
+    (``operator>>`` into ``float``, glibc's correctly rounded ``strtof``), as float64.
+
+    Rounding the float64 value instead differs exactly when it lies halfway between two floats
+    (its 29 dropped mantissa bits are 1000...0): the decimal text is then slightly above or below
+    the midpoint and decides, where a float64 -> float32 cast rounds to even. Quantized
+    coordinates, with their short mantissas, hit that case often."""
+    from fractions import Fraction
+
+    x = np.ascontiguousarray(v, dtype=np.float64)
+    out = x.astype(np.float32)
+    bits = x.view(np.uint64)
+    half = ((bits & np.uint64((1 << 29) - 1)) == np.uint64(1 << 28)) & (np.abs(x) >= np.finfo(np.float32).tiny)
+    for i in zip(*np.nonzero(half)):
+        xi = float(x[i])
+        d, e = Fraction("%.17g" % xi), Fraction(xi)
+        if d == e:
+            continue  # a true tie: round half to even, as the cast did
+        f = out[i]  # one of the two floats around the midpoint xi; the other one:
+        g = np.nextafter(f, np.float32(-np.inf if float(f) > xi else np.inf))
+        out[i] = max(f, g) if d > e else min(f, g)
+    return out.astype(np.float64)
 
 
 def _facet_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -109,7 +136,7 @@ class MsdmSurface:
         if not np.isfinite(v).all():
             raise MeshError("MSDM: NaN or infinite vertex coordinates")
         if mepp_reader:
-            v = v.astype(np.float32).astype(np.float64)
+            v = mepp_float32(v)
         n = len(v)
         bad = _problem_vertices(f, n)
         if bad.any():
