@@ -71,7 +71,7 @@ CASES = {
                            ["attacks.0: attack chain: step 1: unknown attack 'noise_unifrom' (did you mean "
                             "'noise_uniform'?)"]),
     "unknown_metric": (_with(metrics="[mrms, psnr]"),
-                       ["metrics: Value error, unknown metric 'psnr'; allowed: mrms, hausdorff, msdm2"]),
+                       ["metrics: Value error, unknown metric 'psnr'; allowed: mrms, hausdorff, msdm2, msdm"]),
     "wrong_type_seed": (_with(seed="abc"), ["seed: Input should be a valid integer"]),
     "wrong_type_trials": (_with(trials="2.5"), ["trials: Input should be a valid integer"]),
     "wrong_type_models": (_with(models="pymeshlab:cow"), ["models: Input should be a valid list"]),

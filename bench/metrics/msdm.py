@@ -44,7 +44,7 @@ from watermark.errors import MeshError
 from . import msdm_kernels as _k
 from .msdm2 import _max_bb_size, _problem_vertices
 
-__all__ = ["msdm", "prepare", "MsdmSurface"]
+__all__ = ["msdm", "prepare", "MsdmSurface", "mepp_float32"]
 
 RADIUS_CURVATURE = float(np.float32(0.005))  # MSDM dialog "Radius" (a QDoubleSpinBox read as float)
 RADIUS_WINDOW = 0.015
