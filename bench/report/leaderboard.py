@@ -47,8 +47,8 @@ from bench.sweep.results import atomic_write, read_results
 from .tables import markdown
 
 UNCALIBRATED = "uncalibrated"
-METRIC_NAMES = {"mrms": "d_MRMS", "hausdorff": "d_Hausdorff", "msdm2": "MSDM2"}
-PROTOCOLS = {"mrms": "Geometric", "msdm2": "Perceptual"}
+METRIC_NAMES = {"mrms": "d_MRMS", "hausdorff": "d_Hausdorff", "msdm2": "MSDM2", "msdm": "MSDM"}
+PROTOCOLS = {"mrms": "Geometric", "msdm2": "Perceptual", "msdm": "Perceptual"}
 NOTE_UNCALIBRATED = ("These settings were not calibrated: each embeds at its own strength, so the methods are "
                      "**not at equal embedding distortion**; read the error beside the d_MRMS and MSDM2 columns.")
 NOTE_ONE = "Only one method setting per model in this league: there is nothing to rank it against."
