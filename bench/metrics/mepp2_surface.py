@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 
-def _problem_vertices(f: np.ndarray, n: int) -> np.ndarray:
+def problem_vertices(f: np.ndarray, n: int) -> np.ndarray:
     """Vertices where MEPP2's reader may not take the faces as they are (boolean, shape (n,)).
 
     Those are the corners of a face with a repeated corner, the ends of a directed edge that two
@@ -68,7 +68,7 @@ def mepp2_surface(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray,
 
     Returns ``(vertices, faces, copied_from)``: the vertices (the given ones, then the copies),
     the faces MEPP2 keeps (the given ones, renumbered where a corner was copied) and, for each
-    copy, the vertex it copies. A mesh without any problem vertex (``_problem_vertices``) comes
+    copy, the vertex it copies. A mesh without any problem vertex (``problem_vertices``) comes
     back as it is, without the face-by-face construction. Otherwise only the faces touching a
     problem vertex are replayed, in file order, through a halfedge structure that follows
     ``Euler::add_face`` step by step: elsewhere every face is accepted whatever the order.
@@ -76,7 +76,7 @@ def mepp2_surface(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     v = np.asarray(v, dtype=np.float64)
     f = np.asarray(f, dtype=np.int64)
     n = len(v)
-    bad = _problem_vertices(f, n)
+    bad = problem_vertices(f, n)
     if not bad.any():
         return v, f, np.zeros(0, dtype=np.int64)
     replay = np.flatnonzero(bad[f].any(axis=1))

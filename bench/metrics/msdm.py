@@ -42,7 +42,8 @@ import numpy as np
 from watermark.errors import MeshError
 
 from . import msdm_kernels as _k
-from .msdm2 import _max_bb_size, _problem_vertices
+from .curvature import max_bbox_side
+from .mepp2_surface import problem_vertices
 
 __all__ = ["msdm", "prepare", "MsdmSurface", "mepp_float32"]
 
@@ -138,7 +139,7 @@ class MsdmSurface:
         if mepp_reader:
             v = mepp_float32(v)
         n = len(v)
-        bad = _problem_vertices(f, n)
+        bad = problem_vertices(f, n)
         if bad.any():
             raise MeshError(f"MSDM: vertex {int(np.flatnonzero(bad)[0])} is not manifold (several fans, a "
                             "repeated corner or a non-manifold / inconsistently oriented edge), which "
@@ -148,7 +149,7 @@ class MsdmSurface:
         self.n = n
         self.used = np.zeros(n, dtype=bool)
         self.used[f.ravel()] = True
-        self.maxdim = _max_bb_size(v[self.used])
+        self.maxdim = max_bbox_side(v[self.used])
         opp, border_next, lone, start = _halfedges(f, n)
         self.ptr, self.nb, self.f_in, self.f_out = _k.rings(f, n, start, opp, border_next, lone)
         self.fn = _facet_normals(self.v, f)
