@@ -9,6 +9,7 @@ from watermark.mesh_arrays import drop_unreferenced
 from watermark.params import Param
 
 from ._common import at_most_one
+from .lindstrom_turk import CGAL_WEIGHTS, collapse_to_edge_count
 from ._pymeshlab import run_filter
 from .registry import attack
 
@@ -67,6 +68,44 @@ def simplify(mesh: Mesh, rng, edges_removed, faces_removed, preserve_boundary, p
         preservetopology=preserve_topology,
         optimalplacement=optimal_placement,
     )
+
+
+@attack(
+    "simplify_lindstrom_turk",
+    params=(
+        Param("edges_removed", "float", 0.5,
+              "share of the edges to remove: collapse until fewer than round((1 - share) x edges) remain "
+              "(benchmark levels 0.1, 0.3, 0.5, 0.7, 0.9)", unit="fraction", low=0.0, high=1.0, high_open=True),
+        Param("volume_weight", "float", CGAL_WEIGHTS[0], "Lindstrom-Turk volume weight (CGAL default 0.5)",
+              unit="weight", low=0.0),
+        Param("boundary_weight", "float", CGAL_WEIGHTS[1], "Lindstrom-Turk boundary weight (CGAL default 0.5)",
+              unit="weight", low=0.0),
+        Param("shape_weight", "float", CGAL_WEIGHTS[2], "Lindstrom-Turk triangle-shape weight (CGAL default 0)",
+              unit="weight", low=0.0),
+    ),
+    family="simplification",
+)
+def simplify_lindstrom_turk(mesh: Mesh, rng, edges_removed, volume_weight, boundary_weight, shape_weight) -> Mesh:
+    """Edge collapse with Lindstrom-Turk cost and placement to an edge count: the benchmark's tool.
+
+    MEPP v1 ``Various_Processing_Component::Simplification`` (cpp lines 404-432) runs CGAL's
+    ``edge_collapse`` with ``Count_stop_predicate(targetEdgeNum)`` and CGAL's default policies,
+    ``LindstromTurk_cost`` / ``LindstromTurk_placement`` with weights (0.5, 0.5, 0). Here the target
+    is round((1 - edges_removed) x E) for the input's E edges and, as in CGAL, collapsing stops
+    at the first popped edge when fewer than the target remain: a closed mesh ends 1 to 3 edges
+    below it (a collapse removes 3 edges, 2 on the border). ``edges_removed`` 0 returns the mesh.
+    Our implementation of CGAL 5.5's algorithm (``attacks/lindstrom_turk.py``), checked against
+    CGAL itself (``tests/data/cgal_lindstrom_turk/``); it differs in breaking exact cost ties by
+    edge id and in refusing, with an error, a target it cannot reach. Surviving vertices and faces
+    keep their input order; unreferenced vertices are dropped. Deterministic.
+    """
+    if edges_removed == 0.0:
+        return mesh
+    n_edges = len(mesh.edges_unique)
+    target = int(round((1.0 - edges_removed) * n_edges))
+    v, f, _ = collapse_to_edge_count(mesh.vertices, mesh.faces, target,
+                                     (volume_weight, boundary_weight, shape_weight), where=mesh.name)
+    return Mesh(v, f, mesh.name)
 
 
 @attack(
