@@ -8,7 +8,7 @@ process CPU (the machine may be shared). The CGAL reference program (``--cgal``,
 ``edge_collapse`` driver of ``tests/data/cgal_lindstrom_turk/README.md``, built outside the
 repository) is timed by its own clock around ``edge_collapse`` when it exists.
 
-    .venv/bin/python benchmarks/bench_simplify.py [--share 0.9] [--levels 0 1 2] [--repeat 3]
+    .venv/bin/python benchmarks/bench_simplify.py [--share 0.9] [--levels 0 1 2] [--repeat 3] [--venus STL]
 """
 from __future__ import annotations
 
@@ -26,15 +26,15 @@ sys.path.insert(0, str(ROOT))
 VENUS = ROOT.parent / "shared" / "models" / "venus_jigsaw_remesh_14303v_28602f.stl"
 
 
-def _model(level: int, cache: Path):
+def _model(level: int, cache: Path, venus: Path):
     from attacks.registry import apply_attack
     from watermark.mesh import Mesh, load_mesh
 
     if level == 0:
-        return load_mesh(VENUS)
+        return load_mesh(venus)
     path = cache / f"venus_loop{level}.npz"
     if not path.exists():
-        m = apply_attack("subdivide_loop", load_mesh(VENUS), seed=0, iterations=level)
+        m = apply_attack("subdivide_loop", load_mesh(venus), seed=0, iterations=level)
         np.savez(path, v=m.vertices, f=m.faces)
     z = np.load(path)
     return Mesh(z["v"], z["f"], f"venus_loop{level}")
@@ -76,6 +76,7 @@ def main() -> None:
     ap.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2], help="Loop refinements of the Venus")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--cache", type=Path, default=Path("/tmp/meshmark_bench_simplify"))
+    ap.add_argument("--venus", type=Path, default=VENUS, help="the Venus STL (default ../shared/models)")
     ap.add_argument("--cgal", type=Path, default=Path("/work/ref/cgal-lt/lt"), help="CGAL reference program")
     args = ap.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
@@ -84,7 +85,7 @@ def main() -> None:
     print(f"edges_removed = {args.share}; best of {args.repeat} (wall / process CPU seconds)")
     print(f"{'model':>12} {'vertices':>9} {'edges':>8} | {'lindstrom_turk':>22} | {'quadric (pymeshlab)':>22} | CGAL 5.5")
     for level in args.levels:
-        mesh = _model(level, args.cache)
+        mesh = _model(level, args.cache, args.venus)
         e0 = len(mesh.edges_unique)
         w1, c1, lt = _time(lambda: apply_attack("simplify_lindstrom_turk", mesh, edges_removed=args.share),
                            args.repeat)
