@@ -13,10 +13,11 @@ half-edge arrays of ``attacks/_lt_kernels.py``.
 - ``update_neighbors``: every edge incident to a vertex adjacent to the kept vertex gets a new
   cost and is (re)queued.
 
-Queue: a binary heap of (cost, edge id, stamp) with lazy invalidation (an entry is live while its
-stamp is the edge's current one); ties are broken by the smaller edge id, where CGAL's
-mutable queue breaks them by heap position. The collapse keeps v1 (the target of the edge's
-primary half-edge) and removes the edges v0-vL and vR-v1, as ``Euler::collapse_edge`` does.
+Queue: an indexed binary heap of the edges (each edge knows its slot, so a new cost moves it in
+place and a removed edge leaves at once, as in CGAL's mutable queue); ties are broken by the
+smaller edge id, where CGAL's queue breaks them by heap position. The collapse keeps v1 (the
+target of the edge's primary half-edge) and removes the edges v0-vL and vR-v1, as
+``Euler::collapse_edge`` does.
 """
 from __future__ import annotations
 
@@ -27,51 +28,65 @@ from ._lt_kernels import EO, FC, NX, PV, TO, TW, _JIT, _MAX_AREA_RATIO, _SQ_COS,
 
 
 @njit(inline="always", **_JIT)
-def _less(hc, he, i, j):
-    return hc[i] < hc[j] or (hc[i] == hc[j] and he[i] < he[j])
+def _before(cost, he, i, j):
+    """Heap slot i goes before slot j: smaller cost, then smaller edge id (a total order)."""
+    a, b = he[i], he[j]
+    return cost[a] < cost[b] or (cost[a] == cost[b] and a < b)
 
 
 @njit(**_JIT)
-def _push(heap, n, cost, edge, stamp):
-    hc, he, hs = heap
-    if n == hc.shape[0]:
-        m = 2 * n + 16
-        nc, ne, ns = np.empty(m), np.empty(m, np.int64), np.empty(m, np.int64)
-        nc[:n], ne[:n], ns[:n] = hc[:n], he[:n], hs[:n]
-        hc, he, hs = nc, ne, ns
-    i = n
-    hc[i], he[i], hs[i] = cost, edge, stamp
+def _swap(he, pos, i, j):
+    he[i], he[j] = he[j], he[i]
+    pos[he[i]] = i
+    pos[he[j]] = j
+
+
+@njit(**_JIT)
+def _sift(cost, he, pos, n, i):
+    """Restore the heap order around slot i (up, then down)."""
     while i > 0:
         p = (i - 1) >> 1
-        if not _less(hc, he, i, p):
+        if not _before(cost, he, i, p):
             break
-        hc[i], hc[p] = hc[p], hc[i]
-        he[i], he[p] = he[p], he[i]
-        hs[i], hs[p] = hs[p], hs[i]
+        _swap(he, pos, i, p)
         i = p
-    return (hc, he, hs), n + 1
+    while True:
+        m = 2 * i + 1
+        if m >= n:
+            break
+        if m + 1 < n and _before(cost, he, m + 1, m):
+            m += 1
+        if not _before(cost, he, m, i):
+            break
+        _swap(he, pos, i, m)
+        i = m
 
 
 @njit(**_JIT)
-def _pop(heap, n):
-    """Remove the top entry (index 0); returns the new size."""
-    hc, he, hs = heap
+def _queue(cost, he, pos, n, e, c):
+    """Put edge e in the queue with cost c, or move it there; returns the new size."""
+    cost[e] = c
+    if pos[e] < 0:
+        he[n] = e
+        pos[e] = n
+        n += 1
+    _sift(cost, he, pos, n, pos[e])
+    return n
+
+
+@njit(**_JIT)
+def _dequeue(cost, he, pos, n, e):
+    """Take edge e out of the queue (when it is there); returns the new size."""
+    i = pos[e]
+    if i < 0:
+        return n
     n -= 1
-    hc[0], he[0], hs[0] = hc[n], he[n], hs[n]
-    i = 0
-    while True:
-        l = 2 * i + 1
-        if l >= n:
-            break
-        m = l
-        if l + 1 < n and _less(hc, he, l + 1, l):
-            m = l + 1
-        if not _less(hc, he, m, i):
-            break
-        hc[i], hc[m] = hc[m], hc[i]
-        he[i], he[m] = he[m], he[i]
-        hs[i], hs[m] = hs[m], hs[i]
-        i = m
+    if i != n:
+        _swap(he, pos, i, n)
+        pos[e] = -1
+        _sift(cost, he, pos, n, i)
+    else:
+        pos[e] = -1
     return n
 
 
@@ -299,13 +314,6 @@ def _collapse(h, x, y, z, P, F, T, vh, v_alive, f_alive):
 
 
 @njit(**_JIT)
-def _kill(e, e_alive, in_pq, stamp):
-    e_alive[e] = False
-    in_pq[e] = False
-    stamp[e] += 1
-
-
-@njit(**_JIT)
 def simplify_loop(P, F, T, eh, vh, target, has_border, wv, wb, ws):
     """Collapse edges until fewer than ``target`` remain (or no edge can go). Modifies the arrays
     in place; returns (edges left, vertex alive mask, face alive mask, target reached)."""
@@ -313,12 +321,12 @@ def simplify_loop(P, F, T, eh, vh, target, has_border, wv, wb, ws):
     v_alive = np.ones(P.shape[0], np.bool_)
     f_alive = np.ones(F.shape[0], np.bool_)
     e_alive = np.ones(n_e, np.bool_)
-    in_pq = np.zeros(n_e, np.bool_)
-    stamp = np.zeros(n_e, np.int64)
+    costs = np.empty(n_e)
+    he = np.empty(n_e, np.int64)  # the heap: edge ids
+    pos = np.full(n_e, -1, np.int64)  # each edge's slot in the heap, -1 when out of the queue
     mark = np.full(n_e, -1, np.int64)
     scratch = (np.empty((64, 4)), np.empty(64, np.int64), np.empty((64, 9)), np.zeros((3, 3)), np.zeros(3),
                np.zeros((3, 3)))
-    heap = (np.empty(n_e + 16), np.empty(n_e + 16, np.int64), np.empty(n_e + 16, np.int64))
     n_heap = 0
     count = n_e
     zero = np.zeros(n_e, np.bool_)
@@ -330,8 +338,7 @@ def simplify_loop(P, F, T, eh, vh, target, has_border, wv, wb, ws):
             continue
         ok, x, y, z, cost, nl, scratch = _evaluate(h, P, T, has_border, scratch, wv, wb, ws)
         if ok:
-            heap, n_heap = _push(heap, n_heap, cost, e, stamp[e])
-            in_pq[e] = True
+            n_heap = _queue(costs, he, pos, n_heap, e, cost)
     for e in range(n_e):  # zero-length edges go first, in place
         if not zero[e] or not e_alive[e]:
             continue
@@ -341,23 +348,21 @@ def simplify_loop(P, F, T, eh, vh, target, has_border, wv, wb, ws):
         o = T[h, TW]
         for side in (np.int64(h), np.int64(o)):
             if T[side, FC] >= 0:
-                _kill(T[T[side, PV], EO], e_alive, in_pq, stamp)
-                zero[T[T[side, PV], EO]] = False
+                gone = T[T[side, PV], EO]
+                e_alive[gone] = zero[gone] = False
+                n_heap = _dequeue(costs, he, pos, n_heap, gone)
                 count -= 1
         count -= 1
-        _kill(e, e_alive, in_pq, stamp)
+        e_alive[e] = False
+        n_heap = _dequeue(costs, he, pos, n_heap, e)
         a = T[o, TO]
         _collapse(h, P[a, 0], P[a, 1], P[a, 2], P, F, T, vh, v_alive, f_alive)
     upd = np.empty(64, np.int64)
     tick = 0
     reached = False
     while n_heap > 0:  # loop
-        hc, he, hs = heap
-        e, s = he[0], hs[0]
-        n_heap = _pop(heap, n_heap)
-        if s != stamp[e] or not in_pq[e]:
-            continue
-        in_pq[e] = False
+        e = he[0]
+        n_heap = _dequeue(costs, he, pos, n_heap, e)
         if count < target:
             reached = True
             break
@@ -373,9 +378,8 @@ def simplify_loop(P, F, T, eh, vh, target, has_border, wv, wb, ws):
         count -= 1
         for side in (np.int64(h), np.int64(o)):
             if T[side, FC] >= 0:
-                _kill(T[T[side, PV], EO], e_alive, in_pq, stamp)
+                n_heap = _dequeue(costs, he, pos, n_heap, T[T[side, PV], EO])
                 count -= 1
-        _kill(e, e_alive, in_pq, stamp)
         q = T[h, TO]
         _collapse(h, x, y, z, P, F, T, vh, v_alive, f_alive)
         tick += 1  # update_neighbors(q)
@@ -403,12 +407,12 @@ def simplify_loop(P, F, T, eh, vh, target, has_border, wv, wb, ws):
                 break
         for i in range(n_upd):
             e2 = upd[i]
-            stamp[e2] += 1
             ok, x, y, z, cost, nl, scratch = _evaluate(eh[e2], P, T, has_border, scratch,
                                                        wv, wb, ws)
-            in_pq[e2] = ok
             if ok:
-                heap, n_heap = _push(heap, n_heap, cost, e2, stamp[e2])
+                n_heap = _queue(costs, he, pos, n_heap, e2, cost)
+            else:
+                n_heap = _dequeue(costs, he, pos, n_heap, e2)
     if not reached and count < target:
         reached = True
     return count, v_alive, f_alive, reached
