@@ -156,41 +156,16 @@ def profile(h, P, T, has_border, tri, link, bnd):
     if T[o, FC] >= 0:
         _tri(tri, nt, P, v1, v0, T[T[o, NX], TO])
         nt += 1
-    end_left = T[o, NX]
-    end_right = T[h, NX]
-    e = T[T[h, PV], TW]
-    v = T[e, TO]
-    v2 = v
-    while e != end_left:  # counterclockwise around v0
-        if nl >= cap or nt >= cap:
-            return -1, -1, -1
-        link[nl] = v2
-        nl += 1
-        is_b = T[e, FC] < 0
-        e = T[T[e, PV], TW]
-        v = T[e, TO]
-        if not is_b:
-            _tri(tri, nt, P, v, v0, v2)
-            nt += 1
-        v2 = v
+    nt, nl, v = _fan(T[T[h, PV], TW], T[o, NX], v0, P, T, tri, link, nt, nl)  # counterclockwise around v0
+    if nt < 0:
+        return -1, -1, -1
     e = T[T[o, PV], TW]
     if T[e, TO] != v:
         link[nl] = v
         nl += 1
-    v2 = T[e, TO]
-    v = v2
-    while e != end_right:  # counterclockwise around v1
-        if nl >= cap or nt >= cap:
-            return -1, -1, -1
-        link[nl] = v2
-        nl += 1
-        is_b = T[e, FC] < 0
-        e = T[T[e, PV], TW]
-        v = T[e, TO]
-        if not is_b:
-            _tri(tri, nt, P, v, v1, v2)
-            nt += 1
-        v2 = v
+    nt, nl, v = _fan(e, T[h, NX], v1, P, T, tri, link, nt, nl)  # counterclockwise around v1
+    if nt < 0:
+        return -1, -1, -1
     if nl == 0 or T[T[T[h, PV], TW], TO] != v:
         if nl >= cap:
             return -1, -1, -1
@@ -198,24 +173,52 @@ def profile(h, P, T, has_border, tri, link, bnd):
         nl += 1
     if has_border:  # extract_borders: the edges around v0, then around v1, v0v1 first
         e = h
-        while True:
-            if T[e, FC] < 0 or T[T[e, TW], FC] < 0:
-                if nb >= cap:
-                    return -1, -1, -1
-                _bnd(bnd, nb, P, e if T[e, FC] < 0 else T[e, TW], T)
-                nb += 1
+        while nb >= 0:
+            nb = _border(e, P, T, bnd, nb)
             e = T[T[e, TW], NX]
             if e == h:
                 break
         e = T[T[e, NX], TW]
-        while e != h:
-            if T[e, FC] < 0 or T[T[e, TW], FC] < 0:
-                if nb >= cap:
-                    return -1, -1, -1
-                _bnd(bnd, nb, P, e if T[e, FC] < 0 else T[e, TW], T)
-                nb += 1
+        while e != h and nb >= 0:
+            nb = _border(e, P, T, bnd, nb)
             e = T[T[e, NX], TW]
+        if nb < 0:
+            return -1, -1, -1
     return nt, nl, nb
+
+
+@njit(inline="always", **_JIT)
+def _fan(e, end, centre, P, T, tri, link, nt, nl):
+    """One vertex of the profile: from half-edge e (leaving ``centre``) counterclockwise up to
+    ``end``, each target joins the link and each face the triangles, as (next, centre, this).
+    Returns (nt, nl, last target), nt = -1 when the scratch arrays are full."""
+    cap = tri.shape[0]
+    v = T[e, TO]
+    v2 = v
+    while e != end:
+        if nl >= cap - 1 or nt >= cap:
+            return -1, nl, v
+        link[nl] = v2
+        nl += 1
+        is_b = T[e, FC] < 0
+        e = T[T[e, PV], TW]
+        v = T[e, TO]
+        if not is_b:
+            _tri(tri, nt, P, v, centre, v2)
+            nt += 1
+        v2 = v
+    return nt, nl, v
+
+
+@njit(inline="always", **_JIT)
+def _border(e, P, T, bnd, nb):
+    """Append edge e to the border data when one of its sides is a hole; -1 when full."""
+    if T[e, FC] >= 0 and T[T[e, TW], FC] >= 0:
+        return nb
+    if nb >= bnd.shape[0]:
+        return -1
+    _bnd(bnd, nb, P, e if T[e, FC] < 0 else T[e, TW], T)
+    return nb + 1
 
 
 @njit(inline="always", **_JIT)

@@ -28,63 +28,63 @@ from ._lt_kernels import EO, FC, NX, PV, TO, TW, _JIT, _MAX_AREA_RATIO, _SQ_COS,
 
 
 @njit(inline="always", **_JIT)
-def _before(cost, he, i, j):
+def _before(hk, he, i, j):
     """Heap slot i goes before slot j: smaller cost, then smaller edge id (a total order)."""
-    a, b = he[i], he[j]
-    return cost[a] < cost[b] or (cost[a] == cost[b] and a < b)
+    return hk[i] < hk[j] or (hk[i] == hk[j] and he[i] < he[j])
 
 
-@njit(**_JIT)
-def _swap(he, pos, i, j):
+@njit(inline="always", **_JIT)
+def _swap(hk, he, pos, i, j):
+    hk[i], hk[j] = hk[j], hk[i]
     he[i], he[j] = he[j], he[i]
     pos[he[i]] = i
     pos[he[j]] = j
 
 
 @njit(**_JIT)
-def _sift(cost, he, pos, n, i):
+def _sift(hk, he, pos, n, i):
     """Restore the heap order around slot i (up, then down)."""
     while i > 0:
         p = (i - 1) >> 1
-        if not _before(cost, he, i, p):
+        if not _before(hk, he, i, p):
             break
-        _swap(he, pos, i, p)
+        _swap(hk, he, pos, i, p)
         i = p
     while True:
         m = 2 * i + 1
         if m >= n:
             break
-        if m + 1 < n and _before(cost, he, m + 1, m):
+        if m + 1 < n and _before(hk, he, m + 1, m):
             m += 1
-        if not _before(cost, he, m, i):
+        if not _before(hk, he, m, i):
             break
-        _swap(he, pos, i, m)
+        _swap(hk, he, pos, i, m)
         i = m
 
 
 @njit(**_JIT)
-def _queue(cost, he, pos, n, e, c):
+def _queue(hk, he, pos, n, e, c):
     """Put edge e in the queue with cost c, or move it there; returns the new size."""
-    cost[e] = c
     if pos[e] < 0:
         he[n] = e
         pos[e] = n
         n += 1
-    _sift(cost, he, pos, n, pos[e])
+    hk[pos[e]] = c
+    _sift(hk, he, pos, n, pos[e])
     return n
 
 
 @njit(**_JIT)
-def _dequeue(cost, he, pos, n, e):
+def _dequeue(hk, he, pos, n, e):
     """Take edge e out of the queue (when it is there); returns the new size."""
     i = pos[e]
     if i < 0:
         return n
     n -= 1
     if i != n:
-        _swap(he, pos, i, n)
+        _swap(hk, he, pos, i, n)
         pos[e] = -1
-        _sift(cost, he, pos, n, i)
+        _sift(hk, he, pos, n, i)
     else:
         pos[e] = -1
     return n
@@ -266,6 +266,21 @@ def _evaluate(h, P, T, has_border, scratch, wv, wb, ws):
 
 
 @njit(**_JIT)
+def _drop_face(h, T, vh, f_alive):
+    """Remove the face of h (a, b, c with h = a -> b) and the edge c-a: b -> c takes the place of
+    a -> c in the face or hole beyond c-a. Returns b -> c."""
+    h1, h2 = T[h, NX], T[h, PV]
+    a = T[h2, TW]
+    f_alive[T[h, FC]] = False
+    pa, na = T[a, PV], T[a, NX]
+    T[pa, NX], T[h1, PV], T[h1, NX], T[na, PV], T[h1, FC] = h1, pa, na, h1, T[a, FC]
+    c = T[h1, TO]
+    if vh[c] == h2:
+        vh[c] = T[h1, TW]
+    return h1
+
+
+@njit(**_JIT)
 def _collapse(h, x, y, z, P, F, T, vh, v_alive, f_alive):
     """``Euler::collapse_edge`` of h = p -> q keeping q at (x, y, z): the faces on h are removed
     with the edges p-vL and vR-q; q-vL and p-vR (now q-vR) take their places."""
@@ -283,27 +298,10 @@ def _collapse(h, x, y, z, P, F, T, vh, v_alive, f_alive):
         if s == start:
             break
     keep = -1
-    if T[h, FC] >= 0:  # top face p, q, t: q -> t replaces p -> t
-        h1, h2 = T[h, NX], T[h, PV]
-        a = T[h2, TW]
-        f_alive[T[h, FC]] = False
-        pa, na = T[a, PV], T[a, NX]
-        T[pa, NX], T[h1, PV], T[h1, NX], T[na, PV], T[h1, FC] = h1, pa, na, h1, T[a, FC]
-        t = T[h1, TO]
-        if vh[t] == h2:
-            vh[t] = T[h1, TW]
-        keep = h1
-    if T[o, FC] >= 0:  # bottom face q, p, b: p -> b (now q -> b) replaces q -> b
-        o1, o2 = T[o, NX], T[o, PV]
-        c = T[o2, TW]
-        f_alive[T[o, FC]] = False
-        pc, nc = T[c, PV], T[c, NX]
-        T[pc, NX], T[o1, PV], T[o1, NX], T[nc, PV], T[o1, FC] = o1, pc, nc, o1, T[c, FC]
-        bv = T[o1, TO]
-        if vh[bv] == o2:
-            vh[bv] = T[o1, TW]
-        if keep < 0:
-            keep = o1
+    if T[o, FC] >= 0:  # bottom face q, p, b: p -> b (now q -> b) takes the place of q -> b
+        keep = _drop_face(o, T, vh, f_alive)
+    if T[h, FC] >= 0:  # top face p, q, t: q -> t takes the place of p -> t
+        keep = _drop_face(h, T, vh, f_alive)
     for e in (np.int64(h), np.int64(o)):  # a border half-edge leaves its hole
         if T[e, FC] < 0:
             T[T[e, PV], NX] = T[e, NX]
@@ -321,8 +319,8 @@ def simplify_loop(P, F, T, eh, vh, target, has_border, wv, wb, ws):
     v_alive = np.ones(P.shape[0], np.bool_)
     f_alive = np.ones(F.shape[0], np.bool_)
     e_alive = np.ones(n_e, np.bool_)
-    costs = np.empty(n_e)
-    he = np.empty(n_e, np.int64)  # the heap: edge ids
+    hk = np.empty(n_e)  # the heap: cost and edge id per slot
+    he = np.empty(n_e, np.int64)
     pos = np.full(n_e, -1, np.int64)  # each edge's slot in the heap, -1 when out of the queue
     mark = np.full(n_e, -1, np.int64)
     scratch = (np.empty((64, 4)), np.empty(64, np.int64), np.empty((64, 9)), np.zeros((3, 3)), np.zeros(3),
@@ -338,7 +336,7 @@ def simplify_loop(P, F, T, eh, vh, target, has_border, wv, wb, ws):
             continue
         ok, x, y, z, cost, nl, scratch = _evaluate(h, P, T, has_border, scratch, wv, wb, ws)
         if ok:
-            n_heap = _queue(costs, he, pos, n_heap, e, cost)
+            n_heap = _queue(hk, he, pos, n_heap, e, cost)
     for e in range(n_e):  # zero-length edges go first, in place
         if not zero[e] or not e_alive[e]:
             continue
@@ -350,11 +348,11 @@ def simplify_loop(P, F, T, eh, vh, target, has_border, wv, wb, ws):
             if T[side, FC] >= 0:
                 gone = T[T[side, PV], EO]
                 e_alive[gone] = zero[gone] = False
-                n_heap = _dequeue(costs, he, pos, n_heap, gone)
+                n_heap = _dequeue(hk, he, pos, n_heap, gone)
                 count -= 1
         count -= 1
         e_alive[e] = False
-        n_heap = _dequeue(costs, he, pos, n_heap, e)
+        n_heap = _dequeue(hk, he, pos, n_heap, e)
         a = T[o, TO]
         _collapse(h, P[a, 0], P[a, 1], P[a, 2], P, F, T, vh, v_alive, f_alive)
     upd = np.empty(64, np.int64)
@@ -362,7 +360,7 @@ def simplify_loop(P, F, T, eh, vh, target, has_border, wv, wb, ws):
     reached = False
     while n_heap > 0:  # loop
         e = he[0]
-        n_heap = _dequeue(costs, he, pos, n_heap, e)
+        n_heap = _dequeue(hk, he, pos, n_heap, e)
         if count < target:
             reached = True
             break
@@ -378,7 +376,7 @@ def simplify_loop(P, F, T, eh, vh, target, has_border, wv, wb, ws):
         count -= 1
         for side in (np.int64(h), np.int64(o)):
             if T[side, FC] >= 0:
-                n_heap = _dequeue(costs, he, pos, n_heap, T[T[side, PV], EO])
+                n_heap = _dequeue(hk, he, pos, n_heap, T[T[side, PV], EO])
                 count -= 1
         q = T[h, TO]
         _collapse(h, x, y, z, P, F, T, vh, v_alive, f_alive)
@@ -410,9 +408,9 @@ def simplify_loop(P, F, T, eh, vh, target, has_border, wv, wb, ws):
             ok, x, y, z, cost, nl, scratch = _evaluate(eh[e2], P, T, has_border, scratch,
                                                        wv, wb, ws)
             if ok:
-                n_heap = _queue(costs, he, pos, n_heap, e2, cost)
+                n_heap = _queue(hk, he, pos, n_heap, e2, cost)
             else:
-                n_heap = _dequeue(costs, he, pos, n_heap, e2)
+                n_heap = _dequeue(hk, he, pos, n_heap, e2)
     if not reached and count < target:
         reached = True
     return count, v_alive, f_alive, reached

@@ -300,6 +300,11 @@ ATTACK_PARAMS = {"remesh": {"target_edge": 0.05}, "chain": {"steps": [{"attack":
 #: an edge-manifold mesh (a duplicate face or a repeated corner makes an edge non-manifold)
 REFUSED = {(a, m) for a in ("subdivide_loop", "subdivide_midpoint")
            for m in ("nonmanifold_edge", "duplicate_faces", "repeated_index_faces")}
+#: the Lindstrom-Turk collapse needs an oriented 2-manifold (CGAL's precondition): a repeated
+#: corner, a third face on an edge, two fans at one vertex (also where copies of coincident
+#: vertices split a fan) are refused
+REFUSED |= {("simplify_lindstrom_turk", m) for m in ("nonmanifold_edge", "duplicate_faces", "repeated_index_faces",
+                                                     "nonmanifold_vertex", "coincident_vertices")}
 #: method parameters: Cho 2007 with 16 bins and at most 2000 k steps (64 bins on ~200 vertices
 #: leave bins empty or unreachable; that works too, only slowly: the k search runs to max_iter,
 #: 20000 steps, for every unreachable bin in every pass)
