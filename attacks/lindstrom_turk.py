@@ -71,8 +71,9 @@ def build_halfedges(faces: np.ndarray, n_vertices: int, where: str = "mesh") -> 
 
     Half-edge 3f + k runs from ``faces[f, k]`` to ``faces[f, (k + 1) % 3]``; border half-edges
     follow, one per border edge (face -1, linked along their hole). Edges are numbered in the
-    order they first appear in the face list, and an edge's primary half-edge is the one of its
-    first face (the order in which CGAL's ``Surface_mesh`` builds them from the same list).
+    order they first appear in the face list, and an edge's primary half-edge (v0 -> v1, v1 kept
+    by its collapse) is the one of its first face; with this numbering the results equal those
+    of CGAL's ``Polyhedron_3`` read from the same OFF (``tests/data/cgal_lindstrom_turk``).
     """
     F = np.ascontiguousarray(faces, dtype=np.int64)
     n_f = F.shape[0]

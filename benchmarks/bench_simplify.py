@@ -31,7 +31,8 @@ def _model(level: int, cache: Path, venus: Path):
     from watermark.mesh import Mesh, load_mesh
 
     if level == 0:
-        return load_mesh(venus)
+        m = load_mesh(venus)
+        return Mesh(m.vertices, m.faces, "venus")
     path = cache / f"venus_loop{level}.npz"
     if not path.exists():
         m = apply_attack("subdivide_loop", load_mesh(venus), seed=0, iterations=level)
@@ -83,7 +84,7 @@ def main() -> None:
     from attacks.registry import apply_attack
 
     print(f"edges_removed = {args.share}; best of {args.repeat} (wall / process CPU seconds)")
-    print(f"{'model':>12} {'vertices':>9} {'edges':>8} | {'lindstrom_turk':>22} | {'quadric (pymeshlab)':>22} | CGAL 5.5")
+    print(f"{'model':>12} {'vertices':>9} {'edges':>8} | {'lindstrom_turk':>22} | {'quadric':>22} | CGAL 5.5")
     for level in args.levels:
         mesh = _model(level, args.cache, args.venus)
         e0 = len(mesh.edges_unique)
