@@ -110,7 +110,7 @@ def test_embedded_moments_sit_in_their_scs_zone(marked, method):
     step = p["alpha"]
     frame = volume_moments.normalise(wm.vertices, wm.faces, p["axis"])
     u = frame.to_frame(wm.vertices)
-    cells = cylinder_cells.cut_cells(u, wm.faces, p["n_theta"], p["n_z"], p["mask"], p["assign"], p["quadrature"])
+    cells = method._analyse(wm.vertices, wm.faces, p)[2]
     m = cylinder_cells.cell_moments(u, wm.faces, cells, frame.sign)[rec["cells"]]
     assert method.dithers(3, 64, step).shape == (64,)
     d = method.effective_dithers(3, p, rec["offsets"])
@@ -121,7 +121,7 @@ def test_embedded_moments_sit_in_their_scs_zone(marked, method):
     # and the unmarked cow is not: its moments are spread over the whole cell
     f0 = volume_moments.normalise(mesh.vertices, mesh.faces, p["axis"])
     u0 = f0.to_frame(mesh.vertices)
-    c0 = cylinder_cells.cut_cells(u0, mesh.faces, p["n_theta"], p["n_z"], p["mask"], p["assign"], p["quadrature"])
+    c0 = method._analyse(mesh.vertices, mesh.faces, p)[2]
     r0 = (cylinder_cells.cell_moments(u0, mesh.faces, c0, f0.sign)[rec["cells"]] - d - b * step / 2) / step
     assert np.mean(np.abs(r0 - np.round(r0)) > 0.2) > 0.3
 
@@ -269,3 +269,69 @@ def test_key_only_dither_round_trips(method, cow):
     assert method.extract(apply_attack("similarity", wm, seed=3), rec).ber == 0.0
     with pytest.raises(ParameterError, match="offsets"):
         method.extract(wm, {**rec, "params": {**rec["params"], "dither": "anchored"}})
+
+
+def _box(extents, centre=(0.0, 0.0, 0.0)):
+    b = trimesh.creation.box(extents=extents)
+    return b.vertices + np.asarray(centre), b.faces
+
+
+def test_moment_z_range_is_k_sigma_of_a_box_by_hand():
+    """A unit-volume box of height h along z has sigma_z^2 = h^2 / 12 (uniform on [-h/2, h/2]);
+    the moment range is the centre of mass +- k sigma_z, the extent range its two faces."""
+    v, f = _box([0.5, 0.8, 2.5], centre=(0.0, 0.0, 0.3))
+    sigma = 2.5 / np.sqrt(12.0)
+    for k in (1.0, 2.5):
+        lo, hi = cylinder_cells.z_bounds(v, f, "moments", z_sigmas=k)
+        assert (lo, hi) == (pytest.approx(0.3 - k * sigma, abs=1e-12), pytest.approx(0.3 + k * sigma, abs=1e-12))
+    assert cylinder_cells.z_bounds(v, f, "extent") == (pytest.approx(0.3 - 1.25), pytest.approx(0.3 + 1.25))
+    assert cylinder_cells.z_bounds(v, f, "fixed", z_half=0.7) == (-0.7, 0.7)
+    cells = cylinder_cells.cut_cells(v, f, 4, 8, "sine", "soft", 0, "moments", 2.5)
+    assert cells.lo == pytest.approx(0.3 - 2.5 * sigma) and cells.width == pytest.approx(5 * sigma)
+
+
+def test_points_beyond_the_z_range_belong_to_the_end_slices_at_their_border():
+    """Above the range: top slice, f_z = 1; below: bottom slice, f_z = 0; so the sine mask is 0
+    there (the deformation does not move them) and the soft weights go to the end slices."""
+    v, f = _box([1.0, 1.0, 1.0])
+    cells = cylinder_cells.cut_cells(v, f, 4, 8, "sine", "soft", 0, "fixed", z_half=0.25)
+    pts = np.array([[0.3, 0.1, 0.4], [0.3, 0.1, -0.4], [0.3, 0.1, 0.0]])
+    cell, ft, fz = cells.locate(pts)
+    assert list(cell // 4) == [7, 0, 4] and list(fz[:2]) == [1.0, 0.0]
+    idx, wgt = cells._bilinear(pts[:2])
+    rows = idx // 4
+    assert set(rows[0][wgt[0] > 0]) == {7} and set(rows[1][wgt[1] > 0]) == {0}
+    assert np.allclose(wgt.sum(axis=1), 1.0)
+    assert np.allclose(cells.mask[np.abs(v[:, 2]) > 0.25], 0.0)  # the box corners lie beyond
+
+
+def test_a_pulled_in_tip_moves_the_extent_slices_not_the_moment_slices(method):
+    """A capsule (length 3, 64 x 64 segments) with a spike: its top pole pushed out by 0.3. Pulling
+    the spike back in (as smoothing pulls a tip in) shrinks the extent range by 9 %; the moment
+    range moves by the spike's thin cone of volume alone, so under ``moments`` the slice borders
+    stay where they were."""
+    cap = trimesh.creation.capsule(height=2.0, radius=0.5, count=[64, 64])
+    v = np.asarray(cap.vertices, dtype=np.float64)
+    faces = np.asarray(cap.faces)
+    top = int(np.argmax(v[:, 2]))
+    spiked = v.copy()
+    spiked[top, 2] += 0.3
+    for z_range, moves in (("extent", True), ("moments", False)):
+        p = method.validate({"z_range": z_range, "n_theta": 4, "n_z": 4})
+        c0, c1 = method._analyse(spiked, faces, p)[2], method._analyse(v, faces, p)[2]
+        borders0 = c0.lo + c0.width * np.arange(5) / 4
+        borders1 = c1.lo + c1.width * np.arange(5) / 4
+        shift = np.abs(borders1 - borders0).max() / c0.width
+        if moves:
+            assert shift > 0.05, (z_range, shift)
+        else:
+            assert shift < 0.002, (z_range, shift)
+
+
+def test_version_1_record_reads_its_slices_over_the_extent(method, cow):
+    """Records written before ``z_range`` existed (version 1) spanned the vertex extent: read so."""
+    wm, rec = method.embed(cow, 2, z_range="extent")
+    old = {**rec, "version": 1, "params": {k: v for k, v in rec["params"].items()
+                                           if k not in ("z_range", "z_sigmas", "z_half")}}
+    assert method.extract(wm, old).ber == 0.0
+    assert method.extract(wm, {**old, "version": 2}).ber > 0.1  # read with the new default instead

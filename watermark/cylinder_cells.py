@@ -10,7 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .volume_moments import triple_product
+from .volume_moments import triple_product, volume_moments
+
+Z_RANGES = ("extent", "moments", "fixed")
 
 
 @dataclass
@@ -19,7 +21,7 @@ class Cells:
 
     n_theta: int
     n_z: int
-    lo: float                # z range of the cells: the vertices' extent along the axis
+    lo: float                # z range of the cells [lo, lo + width] (``z_bounds``); beyond it, the end slices
     width: float
     assign: str              # soft: bilinear weights of the face centroid about the cell centres;
                              # centroid: all to its centroid's cell; corners: 1/3 to each corner's cell
@@ -40,7 +42,8 @@ class Cells:
         cz = np.floor(s).astype(np.int64)
         ft, fz = t - ct, s - cz
         ct %= self.n_theta
-        fz = np.where(cz >= self.n_z, 1.0, fz)
+        # beyond the z range a point belongs to the end slice, at its outer border (f_z = 0 or 1)
+        fz = np.where(cz >= self.n_z, 1.0, np.where(cz < 0, 0.0, fz))
         cz = np.clip(cz, 0, self.n_z - 1)
         return cz * self.n_theta + ct, ft, np.clip(fz, 0.0, 1.0)
 
@@ -88,11 +91,34 @@ def face_samples(level: int) -> tuple[np.ndarray, np.ndarray]:
     return a, b
 
 
+def z_bounds(u: np.ndarray, faces: np.ndarray, z_range: str = "extent", z_sigmas: float = 2.5,
+             z_half: float = 1.0) -> tuple[float, float]:
+    """The z range the slices span, on canonical coordinates ``u`` (R3; a reading, not published).
+
+    ``extent``: the lowest to the highest vertex along the axis. Two vertices decide it, and
+    smoothing or an approximating subdivision pulls them in more than the volume shrinks, so
+    every slice border moves. ``moments``: the centre of mass along the axis +- ``z_sigmas``
+    sigma_z, sigma_z^2 the second-order moment along the axis over the volume (a moment of the
+    whole solid, as stable as the pose). ``fixed``: +- ``z_half`` normalised units. A point beyond
+    the range belongs to the end slice (``Cells.locate``, ``Cells._bilinear``)."""
+    if z_range == "extent":
+        z = u[:, 2]
+        return float(z.min()), float(z.max())
+    if z_range == "fixed":
+        return -float(z_half), float(z_half)
+    if z_range != "moments":
+        raise ValueError(f"z_range must be one of {Z_RANGES}, not {z_range!r}")
+    vol, m1, m2 = volume_moments(u, faces)
+    c = m1[2] / vol
+    sigma = float(np.sqrt(max(m2[2, 2] / vol - c * c, 0.0)))
+    return float(c - z_sigmas * sigma), float(c + z_sigmas * sigma)
+
+
 def cut_cells(u: np.ndarray, faces: np.ndarray, n_theta: int, n_z: int, mask: str, assign: str,
-              quadrature: int = 0) -> Cells:
-    """R3 on canonical coordinates ``u``: the grid, each vertex's cell and mask weight (R5)."""
-    z = u[:, 2]
-    lo, hi = float(z.min()), float(z.max())
+              quadrature: int = 0, z_range: str = "extent", z_sigmas: float = 2.5, z_half: float = 1.0) -> Cells:
+    """R3 on canonical coordinates ``u``: the grid over ``z_bounds``, each vertex's cell and mask
+    weight (R5)."""
+    lo, hi = z_bounds(u, faces, z_range, z_sigmas, z_half)
     cells = Cells(n_theta, n_z, lo, (hi - lo) or 1.0, assign, np.zeros(0, np.int64), np.zeros((0, 3), np.int64),
                   np.zeros(0))
     vc, ft, fz = cells.locate(u)

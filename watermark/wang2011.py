@@ -68,13 +68,13 @@ import numpy as np
 
 from .base import (ExtractionResult, Method, check_payload, correlation, correlation_p_value, key_rng,
                    payload_from_key, register_method)
-from .cylinder_cells import Cells, cell_moments, cut_cells
+from .cylinder_cells import Z_RANGES, Cells, cell_moments, cut_cells
 from .errors import MeshError, ParameterError
 from .mesh import Mesh
 from .params import Param
 from .volume_moments import face_terms, triple_product, normalise, third_moments, volume_moments
 
-RECORD_VERSION = 1
+RECORD_VERSION = 2  # 2: params hold z_range; a version-1 record's slices span the vertex extent
 CELL_TAG = 2011    # key stream of the cell permutation
 DITHER_TAG = 2012  # key stream of the SCS dithers
 ZONE_SLACK = 1e-3  # a moment within (1 - alpha_scs) Delta / 2 + ZONE_SLACK Delta of Q_b counts as on target
@@ -112,6 +112,14 @@ class Wang2011(Method):
               "soft = a face's moment is shared by the 4 cells around its centroid with bilinear weights about the "
               "cell centres; centroid = all to the cell of its centroid (R3); corners = a third to each corner's cell",
               choices=("centroid", "corners", "soft")),
+        Param("z_range", "str", "moments",
+              "z range of the slices (R3, a reading): moments = centre +- z_sigmas sigma_z of the normalised "
+              "volume moments; extent = lowest to highest vertex; fixed = +- z_half; beyond it the end slices",
+              choices=Z_RANGES),
+        Param("z_sigmas", "float", 2.5, "z_range=moments: half-range in sigma_z (second-order moment along the axis)",
+              "sigma_z", low=0.1, high=20, low_open=True),
+        Param("z_half", "float", 1.0, "z_range=fixed: half-range in normalised units (volume 1)",
+              "normalised length", low=0, high=100, low_open=True),
         Param("quadrature", "int", 2,
               "assign=soft: the weights are averaged over the centroids of the 4^quadrature sub-triangles "
               "of each face (0: its centroid)", low=0, high=4),
@@ -168,7 +176,8 @@ class Wang2011(Method):
     def _analyse(self, v: np.ndarray, faces: np.ndarray, p: dict):
         frame = normalise(v, faces, p["axis"])
         u = frame.to_frame(v)
-        cells = cut_cells(u, faces, p["n_theta"], p["n_z"], p["mask"], p["assign"], p["quadrature"])
+        cells = cut_cells(u, faces, p["n_theta"], p["n_z"], p["mask"], p["assign"], p["quadrature"],
+                          p["z_range"], p["z_sigmas"], p["z_half"])
         return frame, u, cells
 
     @staticmethod
@@ -355,7 +364,10 @@ class Wang2011(Method):
     def extract(self, tested: Mesh, record: dict, original: Mesh | None = None) -> ExtractionResult:
         if record.get("method") != self.name:
             raise ParameterError(f"record of method {record.get('method')!r} given to {self.name}")
-        p = self.validate(record["params"])
+        given = dict(record["params"])
+        if int(record.get("version", 1)) < 2:
+            given.setdefault("z_range", "extent")  # the only range before version 2
+        p = self.validate(given)
         key = int(record["key"])
         embedded = check_payload(record["payload"], p["n_bits"])
         extra = {"closed": not bool(tested.boundary_vertices.any())}
