@@ -223,13 +223,15 @@ def test_local_jacobian_equals_full_finite_differences(method, cow):
     frame, u, cells = method._analyse(cow.vertices, cow.faces, p)
     chosen = method.select(cells, u, cow.faces, 1, p, "cow")
     moved = np.unique(cells.vertex_cell)
-    full = method._mover(u, cow.faces, cells, frame, moved, chosen, True)
-    m0 = full(np.zeros(len(moved)))[0]
-    jac = method._jacobian(u, cow.faces, cells, frame, moved, chosen, True, 1e-4)
-    for j in (0, len(moved) // 2, len(moved) - 1):
-        e = np.zeros(len(moved))
-        e[j] = 1e-4
-        assert np.allclose(jac[:, j], (full(e)[0] - m0) / 1e-4, rtol=1e-6, atol=1e-9 * np.abs(jac).max())
+    for hold_zz in (False, True):  # True: z_range moments also holds the axial second moment
+        full = method._mover(u, cow.faces, cells, frame, moved, chosen, True, hold_zz)
+        m0 = full(np.zeros(len(moved)))[0]
+        jac = method._jacobian(u, cow.faces, cells, frame, moved, chosen, True, 1e-4, hold_zz)
+        assert jac.shape == (len(chosen) + 10 + hold_zz, len(moved)) == (len(m0), len(moved))
+        for j in (0, len(moved) // 2, len(moved) - 1):
+            e = np.zeros(len(moved))
+            e[j] = 1e-4
+            assert np.allclose(jac[:, j], (full(e)[0] - m0) / 1e-4, rtol=1e-6, atol=1e-9 * np.abs(jac).max())
 
 
 def test_midpoint_subdivision_is_read_through_the_face_samples(marked, method, cow):
@@ -291,8 +293,8 @@ def test_moment_z_range_is_k_sigma_of_a_box_by_hand():
 
 
 def test_points_beyond_the_z_range_belong_to_the_end_slices_at_their_border():
-    """Above the range: top slice, f_z = 1; below: bottom slice, f_z = 0; so the sine mask is 0
-    there (the deformation does not move them) and the soft weights go to the end slices."""
+    """Above the range: top slice, f_z = 1; below: bottom slice, f_z = 0; the soft weights go to
+    the end slices."""
     v, f = _box([1.0, 1.0, 1.0])
     cells = cylinder_cells.cut_cells(v, f, 4, 8, "sine", "soft", 0, "fixed", z_half=0.25)
     pts = np.array([[0.3, 0.1, 0.4], [0.3, 0.1, -0.4], [0.3, 0.1, 0.0]])
@@ -302,7 +304,14 @@ def test_points_beyond_the_z_range_belong_to_the_end_slices_at_their_border():
     rows = idx // 4
     assert set(rows[0][wgt[0] > 0]) == {7} and set(rows[1][wgt[1] > 0]) == {0}
     assert np.allclose(wgt.sum(axis=1), 1.0)
-    assert np.allclose(cells.mask[np.abs(v[:, 2]) > 0.25], 0.0)  # the box corners lie beyond
+    # the box corners lie beyond: no border with another cell there, so the z factor of the sine
+    # mask is 1 (the tips can move) and the mask is sin(pi f_theta)
+    _, ft_v, _ = cells.locate(v)
+    assert np.allclose(cells.mask, np.sin(np.pi * ft_v)) and cells.mask.max() > 0.5
+    inner = cylinder_cells.cut_cells(v, f, 4, 8, "sine", "soft", 0, "fixed", z_half=0.6)
+    # corners z = +-0.5 in 8 slices of 0.15 over +-0.6: f_z = 1/3 of the top slice (2/3 of the bottom
+    # one), the inner half, where the mask tapers as usual; theta at 45 deg: f_theta = 1/2
+    assert np.allclose(inner.mask, np.sin(np.pi / 3))
 
 
 def test_a_pulled_in_tip_moves_the_extent_slices_not_the_moment_slices(method):

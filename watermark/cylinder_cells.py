@@ -124,7 +124,17 @@ def cut_cells(u: np.ndarray, faces: np.ndarray, n_theta: int, n_z: int, mask: st
     vc, ft, fz = cells.locate(u)
     cells.vertex_cell = vc
     cells.corner_cell = vc[faces]
-    cells.mask = np.sin(np.pi * ft) * np.sin(np.pi * fz) if mask == "sine" else np.ones(len(u))
+    if mask == "sine":
+        wz = np.sin(np.pi * fz)
+        if z_range != "extent":
+            # the outer half of an end slice, and whatever lies beyond the range, is not a border
+            # with another cell: the mask stays 1 there, so the clamped tips can move (under
+            # ``extent`` the outer border is the model's own tip and the mask tapers to it as before)
+            end = (((vc // n_theta) == n_z - 1) & (fz >= 0.5)) | (((vc // n_theta) == 0) & (fz <= 0.5))
+            wz = np.where(end, 1.0, wz)
+        cells.mask = np.sin(np.pi * ft) * wz
+    else:
+        cells.mask = np.ones(len(u))
     cells.samples = face_samples(quadrature)
     return cells
 

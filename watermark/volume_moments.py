@@ -86,16 +86,18 @@ def normalise(mesh_vertices: np.ndarray, faces: np.ndarray, axis: str) -> Frame:
     return Frame(centre, axes, scale, sign)
 
 
-def face_terms(x: np.ndarray, with_globals: bool) -> np.ndarray:
-    """(k, 1 [+ 10]) per-face terms of faces given by their corners (k, 3, 3): the tetrahedron
+def face_terms(x: np.ndarray, with_globals: bool, zz: bool = False) -> np.ndarray:
+    """(k, 1 [+ 10 [+ 1]]) per-face terms of faces given by their corners (k, 3, 3): the tetrahedron
     volume [, and its contributions to volume, first-order (3), off-diagonal second-order (3) and
-    axial third-order (3) moments] (R1; unsigned: the caller applies the orientation sign)."""
+    axial third-order (3) moments [, and the second-order moment along z (``zz``)]] (R1; unsigned:
+    the caller applies the orientation sign)."""
     a, b, c = x[:, 0], x[:, 1], x[:, 2]
     vol = triple_product(a, b, c) / 6.0
     if not with_globals:
         return vol[:, None]
     s = a + b + c
+    pairs = ((0, 1), (0, 2), (1, 2)) + (((2, 2),) if zz else ())
     sec = [(vol / 20.0) * (a[:, i] * a[:, j] + b[:, i] * b[:, j] + c[:, i] * c[:, j] + s[:, i] * s[:, j])
-           for i, j in ((0, 1), (0, 2), (1, 2))]
+           for i, j in pairs]
     h3 = a ** 3 + b ** 3 + c ** 3 + a * a * (b + c) + b * b * (a + c) + c * c * (a + b) + a * b * c
-    return np.column_stack([vol, vol, vol[:, None] * s / 4.0, *sec, vol[:, None] * h3 / 20.0])
+    return np.column_stack([vol, vol, vol[:, None] * s / 4.0, *sec[:3], vol[:, None] * h3 / 20.0, *sec[3:]])

@@ -181,9 +181,10 @@ class Wang2011(Method):
         return frame, u, cells
 
     @staticmethod
-    def _mover(u, faces, cells, frame, moved_cells, read_cells, with_globals=False):
-        """f(t) -> (moments of ``read_cells`` [+ the 7 global moments], positions) when the vertices
-        of ``moved_cells[k]`` move radially by 1 + t_k w_v (R5)."""
+    def _mover(u, faces, cells, frame, moved_cells, read_cells, with_globals=False, hold_zz=False):
+        """f(t) -> (moments of ``read_cells`` [+ the 10 pose moments [+ m_zz]], positions) when the
+        vertices of ``moved_cells[k]`` move radially by 1 + t_k w_v (R5). ``hold_zz``: the
+        second-order moment along the axis too, which sets the slices of ``z_range: moments``."""
         slot = np.full(cells.n_cells, -1, dtype=np.int64)
         slot[moved_cells] = np.arange(len(moved_cells))
         vs = slot[cells.vertex_cell]
@@ -200,15 +201,16 @@ class Wang2011(Method):
             if with_globals:
                 vol, m1, m2 = volume_moments(x, faces)
                 fvol = triple_product(x[faces[:, 0]], x[faces[:, 1]], x[faces[:, 2]]) / 6.0
-                g = frame.sign * np.r_[vol, m1, m2[0, 1], m2[0, 2], m2[1, 2], third_moments(x, faces, fvol)]
+                g = frame.sign * np.r_[vol, m1, m2[0, 1], m2[0, 2], m2[1, 2], third_moments(x, faces, fvol),
+                                       [m2[2, 2]] if hold_zz else []]
                 out = np.r_[out, g]
             return out, x
 
         return moments
 
     @staticmethod
-    def _jacobian(u, faces, cells, frame, moved, read, with_globals, eps):
-        """Forward-difference Jacobian of the read cells' moments (and the 10 pose moments) in the
+    def _jacobian(u, faces, cells, frame, moved, read, with_globals, eps, hold_zz=False):
+        """Forward-difference Jacobian of the read cells' moments (and the 10 pose moments [+ m_zz]) in the
         radial factor of each moved cell. Only the faces with a moving corner in cell j change
         when t_j does, so column j sums the change of their terms alone (about 3 m face
         evaluations for all the columns together, instead of m per column)."""
@@ -221,7 +223,8 @@ class Wang2011(Method):
         starts = np.searchsorted(pairs[:, 0], np.arange(n + 1))
         row_of = np.full(cells.n_cells, -1, dtype=np.int64)
         row_of[read] = np.arange(len(read))
-        jac = np.zeros((len(read) + (10 if with_globals else 0), n))
+        n_glob = (10 + bool(hold_zz)) if with_globals else 0
+        jac = np.zeros((len(read) + n_glob, n))
         grow = 1.0 + eps * cells.mask
         for j in range(n):  # one small evaluation per moved cell (its faces only)
             fj = pairs[starts[j]:starts[j + 1], 1]
@@ -234,7 +237,7 @@ class Wang2011(Method):
             factor = np.where(mine, grow[corners], 1.0)
             x1[..., 0] *= factor
             x1[..., 1] *= factor
-            t0, t1 = face_terms(x0, with_globals), face_terms(x1, with_globals)
+            t0, t1 = face_terms(x0, with_globals, hold_zz), face_terms(x1, with_globals, hold_zz)
             d = frame.sign * (t1 - t0)
             c0, w0 = cells.assignment(x0, fj)
             c1, w1 = cells.assignment(x1, fj)
@@ -265,16 +268,22 @@ class Wang2011(Method):
         if p["solver"] == "newton":
             constrained = p["compensation"] == "constrained"
             moved = np.unique(cells.vertex_cell) if constrained else chosen
-            moments = self._mover(u, faces, cells, frame, moved, chosen, constrained)
+            # z_range moments: the slices follow sigma_z, so m_zz is held too (else every pass moves them)
+            hold_zz = constrained and p["z_range"] == "moments"
+            moments = self._mover(u, faces, cells, frame, moved, chosen, constrained, hold_zz)
             m = moments(np.zeros(len(moved)))[0]
             # the pose: volume 1, centre 0, off-diagonal second moments 0, third moments (their signs
-            # fix the axes; near 0 on a symmetric shape, e.g. the cow's left-right axis) kept
-            goal = np.r_[targets, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, m[-3:]] if constrained else targets
+            # fix the axes; near 0 on a symmetric shape, e.g. the cow's left-right axis) and m_zz kept
+            goal = targets
+            if constrained:
+                goal = m.copy()
+                goal[:k] = targets
+                goal[k:k + 7] = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             eps = 1e-4
             n = len(moved)
             jac = None if cache is None else cache.get(moved.tobytes())
             if jac is None:  # a chord method: the Jacobian of the first pass serves the later ones
-                jac = self._jacobian(u, faces, cells, frame, moved, chosen, constrained, eps)
+                jac = self._jacobian(u, faces, cells, frame, moved, chosen, constrained, eps, hold_zz)
                 if cache is not None:
                     cache[moved.tobytes()] = jac
             # least displacement: the unknowns are scaled by the displacement of a unit factor,
