@@ -3,8 +3,8 @@
 # row (d_MRMS 0.018 %, calibrated per key as in configs/wang2010-venus.yaml), on our 14.3 k Venus and
 # its 57 k Loop refinement, under the attacks where the two readings part: smoothing (lambda 0.03, the
 # benchmark tool's default, and 0.1, our configs'; ../shared/docs/wang2010-tool.md), the three
-# subdivisions, noise 0.3 %, and the two conversions the paper claims robustness to (voxel_remesh,
-# rescan). docs/wang2011-method.md has the tables.
+# subdivisions and noise 0.3 % (the conversions the paper claims robustness to are in
+# configs/wang2011-voxel.yaml: 4 minutes a cell here). docs/wang2011-method.md has the tables.
 #   meshmark attack ../shared/models/venus_jigsaw_remesh_14303v_28602f.stl subdivide_loop --seed 0 \
 #       --out results/wang2011-readings/venus_loop1.ply
 #   meshmark run configs/wang2011-readings.yaml --jobs 1
@@ -33,7 +33,5 @@ attacks:
   - name: subdivide_loop
   - name: noise_uniform
     levels: {amplitude: 0.003}
-  - name: voxel_remesh
-  - name: rescan
 metrics: [mrms]
 attack_metrics: []

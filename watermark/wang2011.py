@@ -17,8 +17,10 @@ every detail they leave open is one of that outline's readings (R1-R7) and a par
    does not matter: the moments are taken with the sign that makes the volume positive.
 3. Patches (R3): cylindrical coordinates (r, theta, z) about the principal axis (``axis``: the
    major one, of the largest eigenvalue, or the minor one); theta in [-pi, pi) cut into
-   ``n_theta`` equal sectors, z between the lowest and highest vertex into ``n_z`` equal slices; a
-   face belongs to the cell of its centroid, a vertex (for the mask) to the cell it lies in.
+   ``n_theta`` equal sectors, z into ``n_z`` equal slices over ``z_range`` (``moments``: the centre
+   of mass +- ``z_sigmas`` sigma_z of the normalised solid; ``extent``: lowest to highest vertex;
+   ``fixed``: +- ``z_half``; beyond it, the end slices); a face belongs to the cell of its
+   centroid, a vertex (for the mask) to the cell it lies in.
    Candidate cells hold at least ``min_faces`` faces; a keyed permutation of the cells orders them
    and bit j goes to the j-th candidate. ``candidates: record`` keeps those n_bits cell ids in the
    record (key-side information, independent of the original mesh: extraction stays blind);
@@ -34,7 +36,8 @@ every detail they leave open is one of that outline's readings (R1-R7) and a par
    search it (with the key dither alone, ``dither: key``, it jumps by +-30 % as alpha varies).
 5. Deformation (R5): every vertex of a cell moves radially (x and y of the canonical frame times
    1 + t w_v, z unchanged), w_v the mask sin(pi f_theta) sin(pi f_z) of its position (f_theta,
-   f_z) in its cell (``mask: sine``; ``flat``: w = 1), zero at the cell border. The factors t of
+   f_z) in its cell (``mask: sine``; ``flat``: w = 1), zero at a border with another cell (the
+   open outer half of an end slice of a ``moments`` / ``fixed`` range keeps its z factor 1). The factors t of
    all cells are found together (``solver: newton``): chord Newton on the joint system "chosen
    cell moments = targets", Jacobian by forward differences over the faces each cell moves
    (``_jacobian``), minimum-displacement least squares. ``solver: bisect`` is the outline's
@@ -43,7 +46,8 @@ every detail they leave open is one of that outline's readings (R1-R7) and a par
    axes), and with it every cell. ``compensation: constrained`` (default) adds the pose to the
    Newton system: every cell that has vertices is an unknown, and volume 1, first-order moments 0,
    off-diagonal second-order moments 0 and the axial third-order moments (whose signs fix the
-   axes) are held, so the extractor's normalisation finds the same pose. The outline's other
+   axes) are held, and with ``z_range: moments`` the second-order moment along the axis (sigma_z
+   sets the slices), so the extractor's normalisation finds the same pose and the same slices. The outline's other
    reading, re-normalise and re-embed, is the outer loop of both modes (``compensation: passes``
    alone): each pass re-analyses the current mesh and re-targets the chosen cells whose moment
    left the SCS zone |M - Q_b(M)| <= (1 - alpha_scs) Delta / 2; it stops when every bit is in its
@@ -57,8 +61,9 @@ shares a face's moment among the 4 cells around its centroid with bilinear weigh
 cell centres, so that a face crossing a border does not carry its whole volume over (the
 outline's centroid rule is ``assign: centroid``); the weights are averaged over the centroids of
 the face's 4^quadrature sub-triangles (the surface integral of the hat functions, which midpoint
-subdivision keeps), and follow the moving vertices during the deformation. The z range is the
-vertices' extent along the axis (not published); the candidate rule is a face count only (the
+subdivision keeps), and follow the moving vertices during the deformation. The slices' z range
+(not published) is a moment of the solid, not the vertex extent, which smoothing and
+approximating subdivision pull in (issue 23, measured in the doc); the candidate rule is a face count only (the
 outline's "moment far enough from a cell boundary" is left to the SCS zone). ``rho`` is the normalised correlation of the embedded and extracted
 +-1 bits (1 - 2 BER); ``p_value`` its normal tail (``watermark.base.correlation_p_value``).
 """
