@@ -2,7 +2,7 @@
 
     .venv/bin/meshmark attack ../shared/models/venus_jigsaw_remesh_14303v_28602f.stl subdivide_loop \
         --seed 0 --out results/wang2011-readings/venus_loop1.ply
-    .venv/bin/python benchmarks/bench_wang2011_readings.py [--models PATH,PATH] [--no-embed]
+    .venv/bin/python benchmarks/bench_wang2011_readings.py [--models PATH,PATH] [--no-embed] [--all-readings]
 
 For every reading (the method's defaults with the parameters named changed) and every model, the
 method's own functions (``Wang2011._analyse``, ``select``'s candidate rule, ``cell_moments``) give
@@ -21,7 +21,9 @@ from the worst-placed moment).
 
 Attacks (``attacks.apply_attack``, seed 0): Laplacian smoothing 5 and 10 steps at lambda 0.03 (the
 benchmark tool's default, ``../shared/docs/wang2010-tool.md``) and 0.1 (our configs), Loop, sqrt3,
-midpoint subdivision, uniform noise 0.1 %.
+midpoint subdivision, uniform noise 0.1 %. Run time: about 6 CPU-minutes with every reading on
+both Venus meshes (1341 s wall for the 14.3 k part alone at a load average of 13-15 on 2 cores);
+the 57 k mesh runs the readings in ``LATER`` unless ``--all-readings``.
 """
 from __future__ import annotations
 
@@ -70,6 +72,11 @@ READINGS = [
 ]
 
 
+# on the models after the first, only these (the others read as the default there, to +-0.01 on the
+# 57 k Venus: docs/wang2011-method.md); --all-readings runs every reading on every model
+LATER = ("extent (before)", "moments 2.5 sd", "moments, axis minor", "moments, grid 32x8")
+
+
 def candidate_moments(method, mesh, p, ids=None):
     """(frame, cell ids, moments of those cells); ids None: every candidate cell of this mesh."""
     frame, u, cells = method._analyse(mesh.vertices, mesh.faces, p)
@@ -82,12 +89,12 @@ def tilt_degrees(a, b) -> float:
     return float(np.degrees(np.arccos(min(1.0, abs(float(a.axes[2] @ b.axes[2]))))))
 
 
-def table(method, mesh, attacked, embed_cost: dict | None) -> list[str]:
+def table(method, mesh, attacked, embed_cost: dict | None, readings) -> list[str]:
     head = ["reading", *[a[0] for a in ATTACKS], "tilt deg"]
     if embed_cost is not None:
         head += ["d_MRMS @1e-4", "mean @geo"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for label, params in READINGS:
+    for label, params in readings:
         p = method.validate(params)
         f0, ids, m0 = candidate_moments(method, mesh, p)
         rms, tilt = [], 0.0
@@ -124,6 +131,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--models", default=f"{VENUS},{VENUS57K}")
     ap.add_argument("--no-embed", action="store_true", help="skip the embeddings (distortion columns)")
+    ap.add_argument("--all-readings", action="store_true", help="every reading on every model (slow)")
     ap.add_argument("--readings", default="", help="comma-separated substrings: only the readings whose label has one")
     args = ap.parse_args()
     method = get_method("wang2011_moments")
@@ -137,7 +145,8 @@ def main() -> None:
         cost = None if args.no_embed or i > 0 else embed_costs(method, mesh)
         print(f"\n{Path(path).name}: {mesh.n_vertices} vertices. RMS change of the candidate cell moments, "
               f"units of Delta = 1e-4 (smoothing: steps, lambda)")
-        print("\n".join(table(method, mesh, attacked, cost)))
+        readings = READINGS if i == 0 or args.all_readings else [r for r in READINGS if r[0] in LATER]
+        print("\n".join(table(method, mesh, attacked, cost, readings)))
         print(f"({time.time() - t0:.0f} s)", flush=True)
 
 
