@@ -112,8 +112,12 @@ def _run_locked(cfg, text, cfg_path, plan, out_dir, jobs, progress, fresh, execu
         written = [out_dir / f for f in current["files"]]
     summary = {"cells": len(rows), "errors": result.n_errors, "embeddings": len(plan.groups),
                "reused_cells": stats.get("reused_cells", 0)}
-    write_manifest(out_dir / "manifest.json", cfg.model_dump(mode="json"), text, cfg_path, plan.models, summary,
-                   report=report)
+    ran = dict(stats.get("execution") or {})
+    config = cfg.model_dump(mode="json")
+    # what ran, not what the config asked for (a --scheduler or --executor given on the command line)
+    config.update(executor="dask" if ran.get("executor") == "dask" else "local", scheduler=ran.get("scheduler"))
+    write_manifest(out_dir / "manifest.json", config, text, cfg_path, plan.models, summary, report=report,
+                   execution=dict(ran, jobs=jobs, run_cells=stats.get("run_cells", 0)))
     result.files = [csv_path, *written, out_dir / "manifest.json"]
     return result
 

@@ -96,7 +96,7 @@ def cmd_leaderboard(args) -> int:
     """One ranking of every method setting of the run folders, per calibration target (bench.report.leaderboard)."""
     from .report.leaderboard import write_leaderboard
 
-    for p in write_leaderboard(args.dirs, args.out, render=not args.no_render):
+    for p in write_leaderboard(args.dirs, args.out, render=not args.no_render, pooled=args.pool):
         print(p)
     return 0
 
@@ -356,6 +356,8 @@ def build_parser() -> argparse.ArgumentParser:
     lb.add_argument("dirs", nargs="+", metavar="DIR", help="output folders of `meshmark run` (or their results.csv)")
     lb.add_argument("--out", required=True, help="folder for leaderboard.html, leaderboard.tex, leaderboard.md")
     lb.add_argument("--no-render", action="store_true", help="no renderings of the watermarked models (no re-embedding)")
+    lb.add_argument("--pool", action="store_true", help="rank runs of different protocols (fingerprints) together; "
+                                                        "the page says what differs")
     lb.set_defaults(func=cmd_leaderboard)
 
     ats = sub.add_parser("attack-set", help="offline protocol: write every attacked mesh of a config's attacks "

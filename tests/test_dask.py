@@ -78,6 +78,12 @@ def test_dask_scheduler_gives_the_local_csv(cluster, config, local_csv, tmp_path
     out = tmp_path / "out"
     assert main(["run", str(config), "--out", str(out), "--quiet", "--scheduler", cluster.scheduler_address]) == 0
     assert _csv(out / "results.csv") == local_csv
+    # the manifest says what ran (issue 24): this scheduler and its task slots, not the config's "local"
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["execution"]["executor"] == "dask" and manifest["execution"]["cluster"] == "remote"
+    assert manifest["execution"]["scheduler"] == cluster.scheduler_address
+    assert manifest["execution"]["workers"] == 2  # two single-threaded workers
+    assert manifest["config"]["executor"] == "dask" and manifest["config"]["scheduler"] == cluster.scheduler_address
     assert local_csv.count("\n") == 1 + 3 * N_CELLS
     # the workers wrote the cell store: a second run reuses every cell, a partial one the rest
     cells = sorted((out / "cells").rglob("*.json"))

@@ -20,8 +20,9 @@ STYLE = """
 body{font:14px/1.45 system-ui,-apple-system,"Segoe UI",sans-serif;margin:24px auto;max-width:1280px;padding:0 16px;color:#222}
 h1{font-size:24px;margin-bottom:4px}h2{margin-top:36px;border-bottom:2px solid #ddd;padding-bottom:4px}
 h3{margin-top:22px}table{border-collapse:collapse;margin:8px 0 16px;font-size:13px}
-th,td{border-bottom:1px solid #e3e3e3;padding:3px 8px;text-align:right;white-space:nowrap}
-th{background:#f4f4f4;position:sticky;top:0}td.t,th.t{text-align:left}
+th,td{border-bottom:1px solid #e3e3e3;padding:3px 6px;text-align:right;white-space:nowrap}
+th{background:#f4f4f4;position:sticky;top:0;white-space:normal;vertical-align:bottom}td.t,th.t{text-align:left}
+td.t{white-space:normal;min-width:5em}.ci{display:block;font-size:11px;color:#666}
 table.sortable th{cursor:pointer;user-select:none}table.sortable th:hover{background:#e8eefc}
 th[data-dir=asc]::after{content:" \\25B2"}th[data-dir=desc]::after{content:" \\25BC"}
 tr.first td{background:#eef8ee}.note{background:#fff8e1;border-left:4px solid #f0b400;padding:6px 10px;margin:8px 0}
@@ -77,6 +78,8 @@ def data_uri(png: bytes) -> str:
 
 
 def _cell(v, fmt: str) -> str:
+    if isinstance(v, tuple):  # (value, low, high): the value sorts, the interval shows below it
+        return (f'<td data-v="{float(v[0])!r}">{v[0]:.3f}<span class="ci">[{v[1]:.3f}, {v[2]:.3f}]</span></td>')
     if isinstance(v, (bool, np.bool_)):
         return f'<td class="t">{esc(v)}</td>'
     if isinstance(v, (int, float, np.integer, np.floating)):
@@ -90,7 +93,12 @@ def _cell(v, fmt: str) -> str:
 
 def table(df: pd.DataFrame, table_id: str, fmt: str = "{:.3g}", first: bool = False) -> str:
     """A sortable ``<table>``; numbers carry their exact value in ``data-v`` (for sorting)."""
-    head = "".join(f'<th class="{"" if pd.api.types.is_numeric_dtype(df[c]) else "t"}">{esc(c)}</th>' for c in df.columns)
+    def numeric(c):
+        if pd.api.types.is_numeric_dtype(df[c]):
+            return True
+        return any(isinstance(v, tuple) for v in df[c])
+
+    head = "".join(f'<th class="{"" if numeric(c) else "t"}">{esc(c)}</th>' for c in df.columns)
     rows = []
     for i, r in enumerate(df.itertuples(index=False)):
         cls = ' class="first"' if first and i == 0 else ""
@@ -130,32 +138,39 @@ def _renderings(items: list[dict]) -> str:
     return "".join(parts)
 
 
-def page(lgs, sources, wang, columns, families) -> str:
-    """The whole page: leagues (ranking per model, Wang tables, plots, renderings).
+def _blocks(blocks, figures) -> list[str]:
+    """The league's sections as laid out by ``bench.report.leaderboard_text.league_blocks``."""
+    out = []
+    for b in blocks:
+        if b[0] == "h":
+            out.append(f"<h{b[1]}>{esc(b[2])}</h{b[1]}>")
+        elif b[0] == "note":
+            out.append(f'<p class="note">{esc(b[1]).replace("**", "")}</p>')
+        elif b[0] == "table":
+            out.append(table(b[2], b[1], first=True))
+        elif b[0] == "img" and b[1] in figures:
+            out.append(f'<div class="plots"><img id="img-{esc(b[1])}" alt="{esc(b[1])}" src="{data_uri(figures[b[1]])}"></div>')
+    return out
 
-    ``wang``: per league (league, [(model, baseline, robustness)]); ``columns(ranking)``: the
-    ranking columns shown; ``families``: the attack families the error averages. This module
-    imports nothing of ``bench``: the leaderboard hands it everything.
-    """
-    body = ["<h1>meshmark leaderboard</h1>",
-            "<p>Runs: " + ", ".join(f"<code>{esc(s.path)}</code>" for s in sources) + "</p>",
-            "<p><b>error</b> = mean BER (1 &minus; &rho; for a zero-bit setting) over the geometry attacks ("
-            + esc(", ".join(families)) + "), every level weighted alike; lower ranks higher. A league is one "
-            "calibration target: methods are only compared at the same embedding distortion. d_MRMS in % of the "
-            "bounding-box diagonal, times in seconds. Click a column header to sort.</p>",
+
+def page(lgs, intro: list[str], sections) -> str:
+    """The whole page: the intro paragraphs, then per league its blocks (rankings per target,
+    model and track; the trade-off), the Wang tables, plots and renderings.
+
+    ``sections``: per league (league, blocks, [(model, baseline, robustness)]). This module
+    imports nothing of ``bench``: the leaderboard hands it everything."""
+    body = ["<h1>meshmark leaderboard</h1>", *[f"<p>{esc(p)}</p>" for p in intro],
             "<ul>" + "".join(f'<li><a href="#league-{i}">{esc(lg.title)}</a></li>' for i, lg in enumerate(lgs)) + "</ul>"]
-    for i, (lg, tables) in enumerate(wang):
+    for i, (lg, blocks, tables) in enumerate(sections):
         body.append(f'<h2 id="league-{i}">{esc(lg.title)}</h2>')
         body += [f'<p class="note">{esc(n).replace("**", "")}</p>' for n in lg.notes]
-        body.append("<h3>Ranking</h3>")
-        for j, (model, r) in enumerate(lg.ranking.groupby("model", sort=False) if len(lg.ranking) else []):
-            body += [f"<h4>{esc(model)}</h4>", table(r[columns(r)], f"rank-{i}-{j}", first=True)]
+        body += _blocks(blocks, lg.figures)
         body.append("<h3>Wang et al. 2010 tables</h3>")
         for j, (model, base, rob) in enumerate(tables):
             body += [f"<h4>{esc(model)}: baseline</h4>", table(base, f"base-{i}-{j}", "{:.4g}"),
                      f"<h4>{esc(model)}: robustness (BER, or &rho; for zero-bit)</h4>", table(rob, f"rob-{i}-{j}", "{:.3f}")]
         body.append('<h3>Robustness curves and robustness against distortion</h3><div class="plots">')
-        body += [f'<img alt="{esc(name)}" src="{data_uri(png)}">' for name, png in lg.figures.items()]
+        body += [f'<img alt="{esc(name)}" src="{data_uri(png)}">' for name, png in lg.figures.items() if name != "tradeoff"]
         body.append("</div><h3>Watermarked models (first key)</h3>")
         body.append(_renderings(lg.renderings))
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>meshmark leaderboard</title>"

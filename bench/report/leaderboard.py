@@ -32,7 +32,6 @@ here, a model file that moved or changed) the page says why instead.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,10 +40,13 @@ import pandas as pd
 
 from watermark.errors import MeshmarkError
 
-from . import stats
-from .run_report import AVERAGE_ROW, GEOMETRY_FAMILIES, baseline, prepare, robustness, winners
+from bench.sweep.protocol import differences as protocol_differences
+from bench.sweep.protocol import fingerprint, from_manifest
 from bench.sweep.results import atomic_write, read_results
-from .tables import markdown
+
+from . import league_ranking, stats
+from .leaderboard_text import ERROR_LINE, STATS_LINE, league_blocks, to_markdown, to_tex
+from .run_report import GEOMETRY_FAMILIES, baseline, prepare, robustness, winners
 
 UNCALIBRATED = "uncalibrated"
 METRIC_NAMES = {"mrms": "d_MRMS", "hausdorff": "d_Hausdorff", "msdm2": "MSDM2", "msdm": "MSDM"}
@@ -66,11 +68,14 @@ class Source:
 
 @dataclass
 class League:
-    key: str  # 'mrms=0.0002', 'msdm2=0.15' or UNCALIBRATED
+    key: str  # 'mrms', 'msdm2' or UNCALIBRATED; '#i' follows for protocol group i when runs differ
     title: str
     notes: list[str]
     data: pd.DataFrame  # prepared rows (bench.report.run_report.prepare) of this league
-    ranking: pd.DataFrame
+    ranking: pd.DataFrame  # bench.report.league_ranking.ranking: per target, model and track
+    area: pd.DataFrame  # league_ranking.area_ranking (empty with one target)
+    metric: str | None  # the calibration metric (None: uncalibrated)
+    targets: list[float]
     figures: dict[str, bytes] = field(default_factory=dict)  # plot name -> PNG
     renderings: list[dict] = field(default_factory=list)
 
@@ -105,18 +110,41 @@ def _calibration_of(manifest: dict | None) -> dict[str, dict]:
     return out
 
 
-def pool(sources: list[Source]) -> pd.DataFrame:
-    """All rows, with ``run``, ``model_path``, ``calib_metric``, ``calib_param`` and ``league``.
+def protocol_groups(sources: list[Source], pooled: bool = False) -> tuple[list[int], list[str], list[str]]:
+    """Per source, its protocol group (``bench.sweep.protocol``: runs of one fingerprint share one),
+    the fingerprint of each group, and a note per group after the first naming what differs from
+    the first. ``pooled``: every source in group 0, and the notes say what the pooled runs do not share."""
+    protos = [from_manifest(s.manifest) for s in sources]
+    prints = [fingerprint(p) if p is not None else "unknown" for p in protos]
+    order = list(dict.fromkeys(prints))
+    group = [0 if pooled else order.index(f) for f in prints]
+    notes = []
+    first = protos[prints.index(order[0])]
+    for f in order[1:]:
+        p = protos[prints.index(f)]
+        runs = ", ".join(s.name for s, g in zip(sources, prints) if g == f)
+        what = ("a run without a manifest has no protocol to compare" if p is None or first is None
+                else "; ".join(protocol_differences(first, p)))
+        if pooled:
+            notes.append(f"Pooled (--pool): run(s) {runs} (protocol {f}) differ from protocol {order[0]}: {what}.")
+        else:
+            notes.append(f"Protocol {f} (run(s) {runs}) differs from protocol {order[0]}: {what}.")
+    return group, [order[0]] if pooled else order, notes
+
+
+def pool(sources: list[Source], pooled: bool = False) -> pd.DataFrame:
+    """All rows, with ``run``, ``model_path``, ``calib_metric``, ``calib_param``, ``protocol`` and ``league``.
 
     A method label used by two run folders is renamed ``label (run)``: settings of different runs
-    are never merged.
+    are never merged. The league is the protocol group and the calibration metric (or uncalibrated).
     """
     frames = []
     owners: dict[str, set] = {}
+    groups, prints, _ = protocol_groups(sources, pooled)
     for s in sources:
         for lb in s.rows["method_label"].dropna().unique():
             owners.setdefault(lb, set()).add(s.name)
-    for s in sources:
+    for s, gi in zip(sources, groups):
         d = s.rows.copy()
         calib = _calibration_of(s.manifest)
         models = (s.manifest or {}).get("models") or {}
@@ -131,89 +159,58 @@ def pool(sources: list[Source]) -> pd.DataFrame:
         d["calib_metric"] = [None if pd.isna(t) else (calib.get(lb) or {}).get("metric", "unknown")
                              for lb, t in zip(d["method_label"], target)]
         d["calib_param"] = [calib[lb].get("param", "alpha") if lb in calib else None for lb in d["method_label"]]
-        d["league"] = [UNCALIBRATED if pd.isna(t) else f"{m}={t:g}" for m, t in zip(d["calib_metric"], target)]
+        d["protocol"] = prints[gi]
+        tag = f"#{gi}" if len(prints) > 1 else ""
+        d["league"] = [(UNCALIBRATED if m is None else m) + tag for m in d["calib_metric"]]
         d["method_label"] = [f"{lb} ({s.name})" if len(owners.get(lb, ())) > 1 else lb for lb in d["method_label"]]
         frames.append(d)
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
-def league_title(key: str) -> str:
-    if key == UNCALIBRATED:
+def target_title(metric: str | None, target: float) -> str:
+    if metric is None:
         return "Uncalibrated (each setting at its own strength)"
-    metric, target = key.split("=", 1)
-    value = float(target)
-    shown = f"{100 * value:g} % of the diagonal" if metric in ("mrms", "hausdorff") else f"{value:g}"
-    protocol = PROTOCOLS.get(metric)
-    return (f"{protocol}: " if protocol else "") + f"{METRIC_NAMES.get(metric, metric)} = {shown}"
+    shown = f"{100 * target:g} % of the diagonal" if metric in ("mrms", "hausdorff") else f"{target:g}"
+    return (f"{PROTOCOLS[metric]}: " if metric in PROTOCOLS else "") + f"{METRIC_NAMES.get(metric, metric)} = {shown}"
 
 
-# -- the ranking ------------------------------------------------------------------------------------
-def _blind(method: str, params: dict) -> str:
-    """'yes' / 'no' from the method's registry entry; the ``command`` method's ``blind`` parameter."""
-    from watermark.base import get_method
-
-    try:
-        m = get_method(method)
-    except MeshmarkError:
-        return "unknown (not installed)"
-    blind = params.get("blind", m.blind) if method == "command" else m.blind
-    return "yes" if bool(blind) else "no"
+def league_title(metric: str | None, targets: list[float], protocol: str | None = None) -> str:
+    if metric is None or len(targets) == 1:
+        title = target_title(metric, targets[0] if targets else 0.0)
+    else:
+        unit = " % of the diagonal" if metric in ("mrms", "hausdorff") else ""
+        scale = 100 if unit else 1
+        title = ((f"{PROTOCOLS[metric]}: " if metric in PROTOCOLS else "") + f"{METRIC_NAMES.get(metric, metric)} = "
+                 + ", ".join(f"{scale * t:g}" for t in targets) + unit + f" ({len(targets)} targets)")
+    return title + (f" [protocol {protocol}]" if protocol else "")
 
 
-def ranking(d: pd.DataFrame) -> pd.DataFrame:
-    """Per model of the prepared rows ``d`` (one league): every setting ranked by its error."""
-    out = []
-    for model, dm in d.groupby("model", sort=False):
-        table, which = robustness(dm)
-        if "attack" not in table:
-            continue
-        family = dict(zip(dm["attack"], dm["attack_family"]))
-        lev = table[table["attack"] != AVERAGE_ROW]
-        fam = lev["attack"].map(family)
-        for s, kind in which.items():
-            col = f"{s}: {'BER' if kind == 'ber' else 'rho'}"
-            err = (lambda v: v) if kind == "ber" else (lambda v: 1.0 - v)
-            geo = lev[fam.isin(GEOMETRY_FAMILIES)][col]
-            sub = dm[dm["setting"] == s]
-            params = json.loads(sub["method_params"].iloc[0]) if isinstance(sub["method_params"].iloc[0], str) else {}
-            base = baseline(sub)
-            b = base.iloc[0] if len(base) else pd.Series(dtype=object)
-            row = {"model": model, "method setting": s.split(" / ", 1)[1], "method": sub["method"].iloc[0],
-                   "score": "BER" if kind == "ber" else "1 - rho",
-                   "error": err(float(geo.mean())) if geo.notna().any() else np.nan}
-            for f in GEOMETRY_FAMILIES:
-                v = lev[fam == f][col]
-                row[f] = err(float(v.mean())) if v.notna().any() else np.nan
-            row.update({"d_MRMS %": b.get("d_MRMS_pct", np.nan), "MSDM2": b.get("MSDM2", np.nan),
-                        "capacity": b.get("capacity", ""), "blind": _blind(sub["method"].iloc[0], params),
-                        "t_embed s": b.get("t_embed_s", np.nan), "t_extract s": b.get("t_extract_s", np.nan),
-                        "keys": b.get("keys", np.nan), "run": sub["run"].iloc[0], "setting": s})
-            out.append(row)
-    r = pd.DataFrame(out)
-    if r.empty:
-        return r
-    r = r.drop(columns=[f for f in GEOMETRY_FAMILIES if r[f].isna().all()])  # families the runs did not attack
-    r["rank"] = r.groupby("model")["error"].rank(method="min", na_option="bottom").astype(int)
-    r = r.sort_values(["model", "rank", "method setting"], kind="stable").reset_index(drop=True)
-    cols = ["rank"] + [c for c in r.columns if c != "rank"]
-    return r[cols]
-
-
-def leagues(sources: list[Source]) -> list[League]:
-    """The leagues of the pooled rows, calibrated ones first (by metric and target)."""
-    raw = pool(sources)
+def leagues(sources: list[Source], pooled: bool = False) -> list[League]:
+    """The leagues of the pooled rows: per protocol group, the calibration metrics, then uncalibrated."""
+    raw = pool(sources, pooled)
     if raw.empty:
         raise MeshmarkError(f"{', '.join(str(s.path) for s in sources)}: no rows in results.csv")
+    _, prints, proto_notes = protocol_groups(sources, pooled)
     d = prepare(raw)
-    keys = sorted(set(d["league"]), key=lambda k: (k == UNCALIBRATED, k))
+    keys = sorted(set(d["league"]), key=lambda k: (k.partition("#")[2], k.startswith(UNCALIBRATED), k))
     out = []
     for k in keys:
         dl = d[d["league"] == k]
-        r = ranking(dl)
-        notes = [NOTE_UNCALIBRATED] if k == UNCALIBRATED else []
-        if k != UNCALIBRATED and "unknown" in k:
+        metric = None if k.startswith(UNCALIBRATED) else dl["calib_metric"].iloc[0]
+        targets = sorted(set(dl["calib_target"].dropna())) if metric is not None else [0.0]
+        r, unit = league_ranking.ranking(dl)
+        area = league_ranking.area_ranking(r, unit) if len(r) else pd.DataFrame()
+        fp = dl["protocol"].iloc[0]
+        notes = [NOTE_UNCALIBRATED] if metric is None else []
+        if len(prints) > 1:
+            notes.append(f"Runs of protocol {fp}: " + ", ".join(dict.fromkeys(dl["run"])) + ". Runs of different "
+                         "protocols are not compared (`meshmark leaderboard --pool` compares them all the same).")
+            notes += [n for n in proto_notes if n.startswith(f"Protocol {fp} ")]
+        elif pooled:
+            notes += proto_notes
+        if metric == "unknown":
             notes.append("The calibration metric is not in a manifest: the target is the CSV's calib_target.")
-        if len(r) and r.groupby("model").size().max() < 2:
+        if len(r) and r.groupby(["target", "model"]).size().max() < 2:
             notes.append(NOTE_ONE)
         bad = dl[(dl["status"] != "ok") & (dl["hypothesis"] == stats.H1)]
         if len(bad):
@@ -223,7 +220,8 @@ def leagues(sources: list[Source]) -> list[League]:
                          f"({', '.join(f'{s}: {n}' for s, n in per.items())}; first: {first[:300]}).")
         if r.empty:
             notes.append("No successful H1 row in this league: nothing to rank.")
-        out.append(League(k, league_title(k), notes, dl, r))
+        title = league_title(metric, targets, fp if len(prints) > 1 else None)
+        out.append(League(k, title, notes, dl, r, area, metric, targets))
     return out
 
 
@@ -253,14 +251,31 @@ def plots(lg: League) -> dict[str, bytes]:
     """Robustness curves per family (``bench.report.plots.plot_results``) and the scatter, as PNG bytes."""
     import tempfile
 
-    from .plots import plot_results
+    from .plots import plot_results, plot_tradeoff
     from .run_report import plot_distortion_scatter
 
     h1 = lg.data[lg.data["hypothesis"] == stats.H1]
     with tempfile.TemporaryDirectory() as tmp:
         paths = plot_results(h1.drop(columns=["setting"]), Path(tmp), formats=("png",))
         paths += plot_distortion_scatter(lg.data, Path(tmp))
+        if len(lg.area):
+            paths += plot_tradeoff(tradeoff_points(lg), Path(tmp), lg.title)
         return {p.stem: p.read_bytes() for p in paths}
+
+
+def tradeoff_points(lg: League) -> pd.DataFrame:
+    """Per setting of a league with several targets: the achieved embedding distortion (x), its
+    error with interval (y), its curve, and whether it is on the model's non-dominated front."""
+    x_col = "d_MRMS %" if lg.metric in ("mrms", "hausdorff") else "MSDM2"
+    r = lg.ranking.dropna(subset=["error", x_col])
+    names = {k: league_ranking.curve_name(g["method setting"]) for k, g in r.groupby("curve")}
+    pts = pd.DataFrame({"model": r["model"], "curve": r["curve"].map(names), "track": r["track"], "x": r[x_col],
+                        "y": r["error"], "lo": r["error lo"], "hi": r["error hi"]})
+    pts["front"] = False
+    for _, idx in pts.groupby("model").groups.items():
+        pts.loc[idx, "front"] = league_ranking.pareto_front(pts.loc[idx, "x"], pts.loc[idx, "y"])
+    pts.attrs["xlabel"] = "embedding d_MRMS [% of the diagonal]" if x_col == "d_MRMS %" else "embedding MSDM2"
+    return pts
 
 
 def _setting_mesh(sub: pd.DataFrame):
@@ -324,78 +339,31 @@ def renderings(lg: League, px: int = 300, supersample: int = 2) -> list[dict]:
     return out
 
 
-# -- Markdown and LaTeX -----------------------------------------------------------------------------
-RANK_COLUMNS = ["rank", "method setting", "score", "error", *GEOMETRY_FAMILIES, "d_MRMS %", "MSDM2", "capacity",
-                "blind", "t_embed s", "t_extract s"]
-
-
-def ranking_columns(r: pd.DataFrame) -> list[str]:
-    return [c for c in RANK_COLUMNS if c in r.columns]
-
-
-def to_markdown(lgs: list[League], sources: list[Source]) -> str:
-    lines = ["# meshmark leaderboard\n", "Runs: " + ", ".join(f"`{s.path}`" for s in sources) + "\n",
-             f"error = mean BER (1 - rho for a zero-bit setting) over the geometry attacks "
-             f"({', '.join(GEOMETRY_FAMILIES)}), every level weighted alike; family columns: the same per family. "
-             "d_MRMS in % of the bounding-box diagonal; times in seconds. Lower error ranks higher.\n"]
-    for lg in lgs:
-        lines.append(f"## {lg.title}\n")
-        lines += [n + "\n" for n in lg.notes]
-        for model, r in (lg.ranking.groupby("model", sort=False) if len(lg.ranking) else []):
-            lines += [f"### {model}\n", markdown(r[ranking_columns(r)], "{:.4g}")]
-    return "\n".join(lines)
-
-
-def tex_escape(text) -> str:
-    rep = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_", "{": r"\{",
-           "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}", "ρ": r"$\rho$"}
-    return "".join(rep.get(ch, ch) for ch in str(text))
-
-
-def _tex_cell(v) -> str:
-    if isinstance(v, (float, np.floating)):
-        return "--" if math.isnan(v) else f"{v:.3g}"
-    return tex_escape(v)
-
-
-def to_tex(lgs: list[League]) -> str:
-    """One booktabs ``table`` per league and model (needs ``\\usepackage{booktabs}``)."""
-    parts = ["% meshmark leaderboard; needs \\usepackage{booktabs}"]
-    for lg in lgs:
-        for model, r in (lg.ranking.groupby("model", sort=False) if len(lg.ranking) else []):
-            cols = [c for c in ranking_columns(r) if c not in ("t_embed s", "t_extract s")]
-            spec = "".join("r" if pd.api.types.is_numeric_dtype(r[c]) else "l" for c in cols)
-            body = [" & ".join(_tex_cell(v) for v in row) + r" \\" for row in r[cols].itertuples(index=False)]
-            note = " ".join(tex_escape(n.replace("**", "")) for n in lg.notes)
-            parts += [r"\begin{table}[t]", r"\centering", r"\small",
-                      rf"\caption{{{tex_escape(lg.title)}, {tex_escape(model)}: error = mean BER (1 $-$ $\rho$ for "
-                      rf"zero-bit) over the geometry attacks, lower is better. {note}}}",
-                      rf"\begin{{tabular}}{{{spec}}}", r"\toprule",
-                      " & ".join(tex_escape(c) for c in cols) + r" \\", r"\midrule", *body, r"\bottomrule",
-                      r"\end{tabular}", r"\end{table}", ""]
-    return "\n".join(parts) + "\n"
-
-
 # -- entry point ------------------------------------------------------------------------------------
-def write_leaderboard(dirs, out: str | Path, formats=("html", "tex", "md"), render: bool = True) -> list[Path]:
-    """Read the run folders ``dirs`` and write ``leaderboard.<fmt>`` for each of ``formats`` into ``out``."""
+def write_leaderboard(dirs, out: str | Path, formats=("html", "tex", "md"), render: bool = True,
+                      pooled: bool = False) -> list[Path]:
+    """Read the run folders ``dirs`` and write ``leaderboard.<fmt>`` for each of ``formats`` into ``out``.
+    ``pooled``: runs of different protocols share their leagues (the page says what differs)."""
     from .htmlpage import page
 
     dirs = [dirs] if isinstance(dirs, (str, Path)) else list(dirs)
     if not dirs:
         raise MeshmarkError("leaderboard: name at least one run folder")
     sources = [read_source(p) for p in dirs]
-    lgs = leagues(sources)
+    lgs = leagues(sources, pooled)
     out = Path(out)
     written = []
     if "md" in formats:
-        written.append(atomic_write(out / "leaderboard.md", to_markdown(lgs, sources)))
+        written.append(atomic_write(out / "leaderboard.md", to_markdown(lgs, sources, target_title)))
     if "tex" in formats:
-        written.append(atomic_write(out / "leaderboard.tex", to_tex(lgs)))
+        written.append(atomic_write(out / "leaderboard.tex", to_tex(lgs, target_title)))
     if "html" in formats:
         for lg in lgs:
             lg.figures = plots(lg)
             lg.renderings = renderings(lg) if render else []
-        text = page(lgs, sources, [(lg, wang_tables(lg)) for lg in lgs], ranking_columns, GEOMETRY_FAMILIES)
+        intro = [f"Runs: {', '.join(str(s.path) for s in sources)}", ERROR_LINE.format(families=", ".join(GEOMETRY_FAMILIES))
+                 + " A league is one calibration metric of one protocol: methods are only compared at the same "
+                 "embedding distortion. Click a column header to sort.", STATS_LINE]
+        text = page(lgs, intro, [(lg, league_blocks(lg, i, target_title), wang_tables(lg)) for i, lg in enumerate(lgs)])
         written.append(atomic_write(out / "leaderboard.html", text))
     return written

@@ -95,3 +95,33 @@ def plot_results(df: pd.DataFrame, out_dir: Path, formats=("png", "pdf")) -> lis
         fig.tight_layout()
         written += save_figure(fig, out_dir, f"robustness_{family}", formats)
     return written
+
+
+def plot_tradeoff(points: pd.DataFrame, out_dir: Path, title: str = "", formats=("png",)) -> list[Path]:
+    """The robustness-distortion trade-off: per model (one panel), every setting's error (with
+    its interval) against its embedding distortion, the settings of one method joined into a
+    curve (solid: blind, dashed: non-blind), the non-dominated front (``front``) ringed and joined.
+
+    ``points``: columns model, curve, track, x, y, lo, hi, front; ``points.attrs['xlabel']``."""
+    plt = pyplot()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    models = list(dict.fromkeys(points["model"]))
+    fig, axes = plt.subplots(1, len(models), figsize=(5.6 * len(models), 4.2), squeeze=False)
+    for ax, model in zip(axes[0], models):
+        pm = points[points["model"] == model]
+        for curve, c in pm.groupby("curve", sort=False):
+            c = c.sort_values("x")
+            ls = "-" if c["track"].iloc[0].startswith("blind") else "--"
+            ax.errorbar(c["x"], c["y"], yerr=[c["y"] - c["lo"], c["hi"] - c["y"]], marker="o", ms=4, capsize=3,
+                        ls=ls, label=curve)
+        front = pm[pm["front"]].sort_values("x")
+        ax.plot(front["x"], front["y"], color="k", lw=1, ls=":", drawstyle="steps-post", label="non-dominated front")
+        ax.scatter(front["x"], front["y"], s=110, facecolors="none", edgecolors="k", linewidths=1.3, zorder=5)
+        ax.set_xscale("log")
+        ax.set_xlabel(points.attrs.get("xlabel", "embedding distortion"))
+        ax.set_ylabel("error (BER, or 1 - ρ)")
+        ax.set_title(f"{model}: {title}" if title else model, fontsize=9)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return save_figure(fig, out_dir, "tradeoff", formats)

@@ -41,7 +41,8 @@ def execute(plan: Plan, cfg: SweepConfig, jobs: int, progress: bool = True, out:
     per group; ``scheduler`` an address, or none for a LocalCluster of ``jobs`` workers);
     default the config's. ``threads``: native threads per worker process (default: the config's
     ``threads``, else the cores shared out among the workers; in this process, with ``jobs`` 1:
-    unlimited). ``stats`` (a dict) receives ``reused_cells``, ``run_cells`` and ``embeddings``
+    unlimited). ``stats`` (a dict) receives ``reused_cells``, ``run_cells``, ``embeddings`` and
+    ``execution`` (what ran: executor, scheduler address, workers, threads)
     (also left in ``execute.last_stats``). See ``docs/scaling.md``.
     """
     from tqdm import tqdm
@@ -103,18 +104,22 @@ def execute(plan: Plan, cfg: SweepConfig, jobs: int, progress: bool = True, out:
 
     n_reused = sum(d is not None for ds in per_group for d in ds)
     n_todo = sum(len(t[1]) for t in tasks)
+    ran = {"executor": executor, "scheduler": scheduler, "workers": 0, "threads": threads}  # nothing ran
     if tasks:
         if executor == "dask":
-            executors.run_dask([t[2] for t in tasks], jobs, scheduler, finished, failed, threads, progress)
+            executors.run_dask([t[2] for t in tasks], jobs, scheduler, finished, failed, threads, progress, info=ran)
         elif jobs <= 1 or n_todo <= 1:  # in this process
+            ran.update(executor="in-process", workers=1)
             executors.limit_threads(threads)
             for t, task in enumerate(tasks):
                 finished(t, executors.run_group_task(*task[2]))
         else:
-            executors.run_local([t[2] for t in tasks], min(jobs, n_todo), finished, failed, threads, progress)
+            workers = min(jobs, n_todo)
+            ran.update(executor="local", workers=workers, threads=executors.threads_per_worker(workers, threads))
+            executors.run_local([t[2] for t in tasks], workers, finished, failed, threads, progress)
     bar.close()
     execute.last_stats = {"reused_cells": n_reused, "run_cells": n_todo,
-                          "embeddings": len(tasks)}
+                          "embeddings": len(tasks), "execution": ran}
     if stats is not None:
         stats.update(execute.last_stats)
     return [row for ds in per_group for d in ds for row in d]

@@ -309,11 +309,12 @@ def dask_worker_environ(threads: int) -> dict:
 
 
 def run_dask(tasks: list[tuple], jobs: int, scheduler: str | None, finished, failed, threads: int | None = None,
-             progress=None) -> None:
+             progress=None, info: dict | None = None) -> None:
     """The tasks on the cluster at ``scheduler`` (tcp://HOST:PORT), or on a LocalCluster of
     ``jobs`` single-threaded worker processes when there is none. ``threads``: native threads per
     task (default: the cores shared out on a LocalCluster; unlimited on a remote cluster, whose
-    machines are not known here)."""
+    machines are not known here). ``info`` (a dict) receives what ran: the scheduler's address,
+    the task slots (workers) and the threads."""
     try:
         from distributed import Client, LocalCluster, wait
     except ImportError:
@@ -335,6 +336,9 @@ def run_dask(tasks: list[tuple], jobs: int, scheduler: str | None, finished, fai
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                    host="127.0.0.1", dashboard_address=":0")  # any free port
         client = Client(cluster)
+    if info is not None:
+        info.update(executor="dask", scheduler=scheduler, workers=workers, threads=threads,
+                    cluster="remote" if scheduler else "LocalCluster")
     try:
         n = iter(range(10 ** 9))
 

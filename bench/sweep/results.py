@@ -27,7 +27,7 @@ TIMING_COLUMNS = ("t_embed_s", "t_attack_s", "t_extract_s")
 
 
 PACKAGES = ("meshmark", "numpy", "scipy", "pymeshlab", "trimesh", "pandas", "matplotlib",
-            "fast-simplification", "libigl", "pydantic", "PyYAML")
+            "fast-simplification", "libigl", "DracoPy", "pydantic", "PyYAML")
 
 
 def format_value(v) -> str:
@@ -150,9 +150,15 @@ def package_versions() -> dict[str, str | None]:
 
 
 def write_manifest(path: Path, config: dict, config_text: str, config_path: Path, models: dict, summary: dict,
-                   report: dict | None = None) -> None:
-    """``manifest.json``: the config, models, versions, summary and, with ``report``, what the
-    report was made from (``meshmark run`` skips a report that is still current)."""
+                   report: dict | None = None, execution: dict | None = None) -> None:
+    """``manifest.json``: the config, models, versions, summary, the protocol and its fingerprint
+    (``bench.sweep.protocol``: what two runs must share to be compared), ``execution`` (what ran:
+    engine, scheduler, workers, threads) and, with ``report``, what the report was made from
+    (``meshmark run`` skips a report that is still current)."""
+    from .protocol import fingerprint, protocol
+
+    packages = package_versions()
+    proto = protocol(config, models, packages)
     manifest = {
         "config_file": str(config_path),
         "config_sha256": hashlib.sha256(config_text.encode()).hexdigest(),
@@ -161,9 +167,13 @@ def write_manifest(path: Path, config: dict, config_text: str, config_path: Path
         "git_revision": git_revision(),
         "python": platform.python_version(),
         "platform": platform.platform(),
-        "packages": package_versions(),
+        "packages": packages,
         "summary": summary,
+        "protocol": proto,
+        "protocol_sha256": fingerprint(proto),
     }
+    if execution is not None:
+        manifest["execution"] = execution
     if report is not None:
         manifest["report"] = report
     atomic_write_text(path, json.dumps(manifest, indent=2, sort_keys=True) + "\n")

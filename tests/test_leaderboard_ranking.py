@@ -1,0 +1,169 @@
+"""Issue 24 on small synthetic run folders (a results.csv and the manifest bench.sweep.results writes):
+intervals, ties, tracks, the trade-off curve and the protocol leagues of ``meshmark leaderboard``."""
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bench.cli import main
+from bench.report import league_ranking
+from bench.report.leaderboard import read_source, leagues
+from bench.sweep.results import COLUMNS, rows_to_csv, write_manifest
+
+KEYS = [11, 22, 33, 44]
+LEVELS = [("noise_uniform", "noise", {"amplitude": 0.001}), ("noise_uniform", "noise", {"amplitude": 0.003}),
+          ("smooth_laplacian", "smoothing", {"lambda_": 0.1, "iterations": 5}),
+          ("quantize", "quantization", {"bits": 9})]
+ATTACKS = [{"name": "noise_uniform", "levels": {"amplitude": [0.001, 0.003]}},
+           {"name": "smooth_laplacian", "levels": {"lambda_": 0.1, "iterations": [5]}},
+           {"name": "quantize", "levels": {"bits": [9]}}]
+MODEL = "pymeshlab:cow"
+
+
+def _rows(label, method, ber, target=0.0002, n_bits=64):
+    """One H1 row per level and key; ``ber(level index, key index)`` its BER (None: zero-bit, rho = 1 - value)."""
+    out = []
+    for li, (name, family, level) in enumerate(LEVELS):
+        for ki, key in enumerate(KEYS):
+            e = float(ber(li, ki))
+            out.append({"model": MODEL, "n_vertices": 100, "n_faces": 196, "method": method, "method_label": label,
+                        "method_params": json.dumps({"n_bits": n_bits}), "key": key, "attack": name,
+                        "attack_family": family, "level": json.dumps(level), "trial": 0, "rho": 1 - 2 * e if n_bits else 1 - e,
+                        "ber": e if n_bits else None, "status": "ok", "hypothesis": "h1", "embed_mrms": target,
+                        "n_watermarked": 64, "t_embed_s": 0.1, "t_extract_s": 0.01, "strength": 0.01,
+                        "calib_target": target, "calib_reached": target})
+    return out
+
+
+def _run(folder: Path, settings: dict, attacks=ATTACKS) -> Path:
+    """A run folder: ``settings`` = {label: (method, ber function, target)}."""
+    rows, methods = [], []
+    for label, (method, ber, target) in settings.items():
+        rows += _rows(label, method, ber, target)
+        methods.append({"name": method, "label": label, "params": {"n_bits": 64},
+                        "calibrate": {"metric": "mrms", "target": target}})
+    folder.mkdir(parents=True)
+    (folder / "results.csv").write_text(rows_to_csv(rows, COLUMNS))
+    config = {"name": folder.name, "seed": 5, "keys": KEYS, "trials": 1, "models": [MODEL], "methods": methods,
+              "attacks": attacks, "metrics": ["mrms"], "attack_metrics": ["mrms"]}
+    write_manifest(folder / "manifest.json", config, "", Path("c.yaml"), {MODEL: {"path": MODEL, "sha256": "ab" * 32}},
+                   {"cells": len(rows)})
+    return folder
+
+
+def spread(base):  # a BER that differs from level to level and key to key
+    return lambda li, ki: base + 0.01 * ((3 * li + 5 * ki) % 7)
+
+
+def test_intervals_ties_and_separation(tmp_path):
+    run = _run(tmp_path / "r", {"a": ("cho2007_mean", spread(0.05), 0.0002),
+                                "a-again": ("cho2007_mean", spread(0.05), 0.0002),  # the same numbers as a
+                                "worse": ("cho2007_variance", spread(0.15), 0.0002)})  # a + 0.1 on every cell
+    (lg,) = leagues([read_source(run)])
+    r = lg.ranking.set_index("method setting")
+    # the point error is the level-weighted mean, and the interval holds it
+    want = np.mean([np.mean([spread(0.05)(li, ki) for ki in range(4)]) for li in range(4)])
+    assert r.loc["a", "error"] == pytest.approx(want)
+    assert r.loc["a", "error lo"] < want < r.loc["a", "error hi"]
+    # identical settings tie (p = 1, rank 1 both); the one worse on all 16 cells by 0.1 is separated
+    # from both, so two settings beat it: rank 3 (competition ranking, as 1, 1, 3 in sport)
+    assert r.loc["a", "rank"] == r.loc["a-again", "rank"] == 1 and r.loc["worse", "rank"] == 3
+    assert r.loc["worse", "error"] - r.loc["a", "error"] == pytest.approx(0.1)
+    first = lg.ranking.iloc[0]
+    assert first["p vs next"] == 1.0 and first["n vs next"] == 16
+    md = (tmp_path / "o" / "leaderboard.md")
+    assert main(["leaderboard", str(run), "--out", str(tmp_path / "o"), "--no-render"]) == 0
+    text = md.read_text()
+    assert re.search(rf"\| 1 \| a \| {want:.3f} \[\d\.\d{{3}}, \d\.\d{{3}}\] \|", text)
+    assert "paired sign-flip permutation test" in text and "vs next" in text
+    tex = (tmp_path / "o" / "leaderboard.tex").read_text()
+    assert f"{want:.3f} [" in tex
+
+
+def test_a_constant_error_has_a_point_interval(tmp_path):
+    run = _run(tmp_path / "r", {"flat": ("cho2007_mean", lambda li, ki: 0.125, 0.0002),
+                                "other": ("cho2007_variance", spread(0.2), 0.0002)})
+    r = leagues([read_source(run)])[0].ranking.set_index("method setting")
+    assert r.loc["flat", "error lo"] == r.loc["flat", "error"] == r.loc["flat", "error hi"] == pytest.approx(0.125)
+
+
+def test_blind_and_non_blind_are_ranked_apart_and_a_lone_track_has_a_note(tmp_path):
+    run = _run(tmp_path / "r", {"cho": ("cho2007_mean", spread(0.2), 0.0002),
+                                "cho-var": ("cho2007_variance", spread(0.25), 0.0002),
+                                "ohbuchi": ("ohbuchi2002_spectral", spread(0.01), 0.0002)})  # non-blind, the lowest
+    (lg,) = leagues([read_source(run)])
+    tracks = lg.ranking.groupby("track")["method setting"].apply(list).to_dict()
+    assert tracks == {"blind, multi-bit (score BER)": ["cho", "cho-var"],
+                      "non-blind, multi-bit (score BER)": ["ohbuchi"]}
+    r = lg.ranking.set_index("method setting")
+    assert r.loc["cho", "rank"] == 1 and r.loc["ohbuchi", "rank"] == 1  # each first in its own track
+    assert main(["leaderboard", str(run), "--out", str(tmp_path / "o"), "--no-render"]) == 0
+    md = (tmp_path / "o" / "leaderboard.md").read_text()
+    assert "### cow: non-blind, multi-bit (score BER)" in md and "### cow: blind, multi-bit (score BER)" in md
+    assert f"cow, non-blind, multi-bit (score BER): {league_ranking.NOTE_ONE_TRACK}" in md
+
+
+def test_two_targets_give_curves_ranked_by_area(tmp_path):
+    # low: 0.05 at both targets; high: 0.3 at the lower target, 0.01 at the higher one
+    run = _run(tmp_path / "r", {"low@0.01": ("cho2007_mean", spread(0.05), 0.0001),
+                                "low@0.04": ("cho2007_mean", spread(0.05), 0.0004),
+                                "high@0.01": ("cho2007_variance", spread(0.3), 0.0001),
+                                "high@0.04": ("cho2007_variance", spread(0.01), 0.0004)})
+    (lg,) = leagues([read_source(run)])
+    assert lg.targets == [0.0001, 0.0004] and "2 targets" in lg.title
+    a = lg.area.set_index("method setting")
+    assert sorted(a.index) == ["high", "low"]
+    e = lg.ranking.set_index("method setting")["error"]
+    # two targets: the area over log10(target) is the mean of the two errors
+    assert a.loc["low", "area"] == pytest.approx((e["low@0.01"] + e["low@0.04"]) / 2)
+    assert a.loc["high", "area"] == pytest.approx((e["high@0.01"] + e["high@0.04"]) / 2)
+    assert a.loc["low", "area"] < a.loc["high", "area"] and a.loc["low", "rank"] == 1
+    # per target, each curve wins one
+    ranks = lg.ranking.set_index("method setting")["rank"]
+    assert ranks["low@0.01"] == 1 and ranks["high@0.04"] == 1
+    assert main(["leaderboard", str(run), "--out", str(tmp_path / "o"), "--no-render"]) == 0
+    page = (tmp_path / "o" / "leaderboard.html").read_text()
+    assert 'id="img-tradeoff"' in page and "ranked by area" in page
+
+
+def test_pareto_front():
+    # (1, 0.5) and (2, 0.1) are not dominated; (2, 0.6) is dominated by (1, 0.5); equal points both stay
+    front = league_ranking.pareto_front([1, 2, 2, 3, 3], [0.5, 0.1, 0.6, 0.1, 0.1])
+    assert list(front) == [True, True, False, False, False]
+    assert list(league_ranking.pareto_front([1, 1], [0.2, 0.2])) == [True, True]
+
+
+def test_area_weights_over_log_target():
+    w = league_ranking.area_weights([0.00005, 0.0001, 0.0002, 0.0004])  # equal log steps: 1/6, 1/3, 1/3, 1/6
+    assert list(w.values()) == pytest.approx([1 / 6, 1 / 3, 1 / 3, 1 / 6])
+
+
+def test_runs_of_different_attack_levels_are_two_leagues_unless_pooled(tmp_path):
+    one = _run(tmp_path / "one", {"cho": ("cho2007_mean", spread(0.1), 0.0002)})
+    other_attacks = [dict(ATTACKS[0], levels={"amplitude": [0.001, 0.005]}), *ATTACKS[1:]]
+    two = _run(tmp_path / "two", {"cho-var": ("cho2007_variance", spread(0.2), 0.0002)}, attacks=other_attacks)
+    m1, m2 = (json.loads((p / "manifest.json").read_text()) for p in (one, two))
+    assert m1["protocol_sha256"] != m2["protocol_sha256"]
+    assert main(["leaderboard", str(one), str(two), "--out", str(tmp_path / "o"), "--no-render"]) == 0
+    md = (tmp_path / "o" / "leaderboard.md").read_text()
+    assert len(re.findall(r"^## ", md, re.M)) == 2
+    assert f"[protocol {m1['protocol_sha256']}]" in md and f"[protocol {m2['protocol_sha256']}]" in md
+    # the difference is named: the noise level only one of them ran
+    assert re.search(r"attack levels only in the first: noise_uniform \{\"amplitude\": 0\.003.*x1; only in the second: "
+                     r"noise_uniform \{\"amplitude\": 0\.005", md)
+    assert main(["leaderboard", str(one), str(two), "--out", str(tmp_path / "p"), "--no-render", "--pool"]) == 0
+    md = (tmp_path / "p" / "leaderboard.md").read_text()
+    assert len(re.findall(r"^## ", md, re.M)) == 1 and "Pooled (--pool)" in md and "only in the second" in md
+    assert "[protocol" not in md
+
+
+def test_same_protocol_runs_share_a_league(tmp_path):
+    one = _run(tmp_path / "one", {"cho": ("cho2007_mean", spread(0.1), 0.0002)})
+    two = _run(tmp_path / "two", {"cho-var": ("cho2007_variance", spread(0.2), 0.0002)})
+    lgs = leagues([read_source(one), read_source(two)])
+    assert len(lgs) == 1 and set(lgs[0].ranking["method setting"]) == {"cho", "cho-var"}
