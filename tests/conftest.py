@@ -61,3 +61,22 @@ def sphere():
 
     s = trimesh.creation.icosphere(subdivisions=4)
     return Mesh(s.vertices, s.faces, "icosphere4")
+
+
+# -- headless Chromium (the leaderboard page tests) ----------------------------------------------------
+import shutil as _shutil  # noqa: E402
+import subprocess as _subprocess  # noqa: E402
+
+CHROMIUM = _shutil.which("chromium") or _shutil.which("chromium-browser")
+needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (Debian: apt-get install chromium)")
+
+
+def chromium(url: str, profile: Path, *extra: str) -> _subprocess.CompletedProcess:
+    """Headless Chromium on ``url`` with its console logged to stderr."""
+    return _subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", f"--user-data-dir={profile}",
+                            "--enable-logging=stderr", "--v=0", *extra, url], capture_output=True, text=True, timeout=180)
+
+
+def console(stderr: str) -> list[str]:
+    """Every message the page wrote to the console (chromium logs them as CONSOLE lines)."""
+    return [l for l in stderr.splitlines() if ":CONSOLE" in l]

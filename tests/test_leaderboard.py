@@ -22,6 +22,7 @@ import pytest
 from bench.api import run
 from bench.cli import main
 from bench.report.leaderboard import NOTE_ONE, NOTE_UNCALIBRATED, write_leaderboard
+from conftest import chromium, console, needs_chromium
 
 GEOMETRY = ("noise", "smoothing", "quantization", "subdivision", "simplification")  # Wang et al. 2010's
 ATTACKS = [
@@ -71,16 +72,31 @@ def _expected(csv_path: Path) -> pd.DataFrame:
 
 
 def _md_tables(text: str) -> dict[str, pd.DataFrame]:
-    """league heading -> its ranking table, parsed back from leaderboard.md."""
-    out, league = {}, None
+    """league heading -> its ranking tables (one per model and track) stacked, with a ``track``
+    column from the heading above each, parsed back from leaderboard.md."""
+    out = {}
     for block in re.split(r"\n(?=## )", text):
-        if block.startswith("## "):
-            league = block.splitlines()[0][3:]
-            rows = [l for l in block.splitlines() if l.startswith("|")]
-            head = [c.strip() for c in rows[0].strip("|").split("|")]
-            body = [[c.strip() for c in l.strip("|").split("|")] for l in rows[2:]]
-            out[league] = pd.DataFrame(body, columns=head)
+        if not block.startswith("## "):
+            continue
+        lines, frames, heading = block.splitlines(), [], None
+        for i, line in enumerate(lines):
+            if line.startswith("#"):
+                heading = line.lstrip("# ")
+            if line.startswith("|") and i + 1 < len(lines) and lines[i + 1].startswith("|---"):
+                head = [c.strip() for c in line.strip("|").split("|")]
+                rows = []
+                for l in lines[i + 2:]:
+                    if not l.startswith("|"):
+                        break
+                    rows.append([c.strip() for c in l.strip("|").split("|")])
+                frames.append(pd.DataFrame(rows, columns=head).assign(track=heading.split(": ", 1)[1]))
+        out[lines[0][3:]] = pd.concat(frames, ignore_index=True)
     return out
+
+
+def _value(cell: str) -> float:
+    """The value of a cell shown as 'value [low, high]'."""
+    return float(cell.split(" [")[0])
 
 
 def test_writes_the_three_files(runs):
@@ -97,16 +113,20 @@ def test_ranking_equals_an_independent_pandas_computation(runs):
         overall, fam = _expected(run_dir / "results.csv")
         assert set(t.index) == set(overall.index)
         for label, value in overall.items():
-            assert float(t.loc[label, "error"]) == pytest.approx(value, rel=2e-3, abs=1e-3)  # md shows 4 digits
+            assert _value(t.loc[label, "error"]) == pytest.approx(value, abs=5.1e-4)  # md shows 3 decimals
+            lo, hi = (float(x) for x in t.loc[label, "error"].split(" [")[1].rstrip("]").split(", "))
+            assert lo <= _value(t.loc[label, "error"]) <= hi
             for f in ("noise", "smoothing", "quantization", "simplification"):
-                assert float(t.loc[label, f]) == pytest.approx(fam[(label, f)], rel=2e-3, abs=1e-3)
-        want_rank = overall.rank(method="min").astype(int)  # lowest error first, ties share a rank
-        assert {k: int(v) for k, v in t["rank"].items()} == want_rank.to_dict()
-        # the zero-bit average_normal is scored 1 - rho, the 16-bit settings by BER
-        assert t.loc["an" if "an" in t.index else "an-geo", "score"] == ("1 - rho" if "an" in t.index else "BER")
-        # blindness: Cho 2007 is blind, the seed paper's method is not (its extraction needs the original)
-        assert t.loc[[i for i in t.index if i.startswith("cho")][0], "blind"] == "yes"
-        assert t.loc[[i for i in t.index if i.startswith("an")][0], "blind"] == "no"
+                assert _value(t.loc[label, f]) == pytest.approx(fam[(label, f)], abs=5.1e-4)
+        # tracks: Cho 2007 is blind, the seed paper's method is not (its extraction needs the original);
+        # the zero-bit average_normal is scored 1 - rho, the 16-bit settings by BER. Each setting is
+        # alone in its track, so each ranks first there.
+        an = "an" if "an" in t.index else "an-geo"
+        cho = [i for i in t.index if i.startswith("cho")][0]
+        assert t.loc[an, "track"] == ("non-blind, zero-bit (score 1 - rho)" if an == "an"
+                                      else "non-blind, multi-bit (score BER)")
+        assert t.loc[cho, "track"] == "blind, multi-bit (score BER)"
+        assert set(t["rank"]) == {"1"}
 
 
 def test_calibrated_league_is_at_the_target_distortion(runs):
@@ -128,11 +148,12 @@ def test_uncalibrated_league_says_methods_are_not_at_equal_distortion(runs):
 def test_tex_is_booktabs_and_well_formed(runs, tmp_path):
     tex = (runs["out"] / "leaderboard.tex").read_text()
     tables = re.findall(r"\\begin\{tabular\}\{([lr]+)\}(.*?)\\end\{tabular\}", tex, re.S)
-    assert len(tables) == 2
+    assert len(tables) == 4  # 2 leagues x 2 tracks
     for spec, body in tables:
         assert body.count(r"\toprule") == body.count(r"\midrule") == body.count(r"\bottomrule") == 1
         rows = [l for l in body.splitlines() if l.endswith(r"\\")]
-        assert len(rows) == 3  # header + two settings
+        assert len(rows) == 2  # header + the track's one setting
+        assert re.search(r"\d\.\d{3} \[\d\.\d{3}, \d\.\d{3}\]", rows[1])  # the error with its interval
         assert all(len(re.split(r"(?<!\\)&", l)) == len(spec) for l in rows)
     assert tex.count("{") - tex.count(r"\{") == tex.count("}") - tex.count(r"\}")
     assert not re.search(r"(?<!\\)[%_#$]", tex.split("\n", 1)[1].replace("$-$", "").replace("$\\rho$", ""))  # escaped
@@ -207,46 +228,33 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, make):
 
 
 # -- headless Chromium -------------------------------------------------------------------------------
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (Debian: apt-get install chromium)")
-
-
-def _chromium(url: str, profile: Path, *extra: str) -> subprocess.CompletedProcess:
-    return subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", f"--user-data-dir={profile}",
-                           "--enable-logging=stderr", "--v=0", *extra, url],
-                          capture_output=True, text=True, timeout=180)
-
-
-def _console(stderr: str) -> list[str]:
-    """Every message the page wrote to the console (chromium logs them as CONSOLE lines)."""
-    return [l for l in stderr.splitlines() if ":CONSOLE" in l]
-
-
 @needs_chromium
 def test_console_check_catches_a_script_error(tmp_path):
     """The harness itself: a page that throws is seen as a console error."""
     bad = tmp_path / "bad.html"
     bad.write_text("<!DOCTYPE html><html><body><script>throw new Error('boom')</script></body></html>")
-    res = _chromium(bad.as_uri(), tmp_path / "profile", "--dump-dom")
-    assert any("Uncaught Error: boom" in l for l in _console(res.stderr))
+    res = chromium(bad.as_uri(), tmp_path / "profile", "--dump-dom")
+    assert any("Uncaught Error: boom" in l for l in console(res.stderr))
 
 
 @needs_chromium
-@pytest.mark.parametrize("column,numeric", [("method setting", False), ("d_MRMS %", True)])
+@pytest.mark.parametrize("column,numeric", [("method setting", False), ("d_MRMS_pct", True)])
 def test_chromium_renders_without_console_errors_and_the_table_sorts(runs, tmp_path, column, numeric):
     page = runs["out"] / "leaderboard.html"
-    res = _chromium(page.as_uri() + "?selftest=" + quote(column), tmp_path / "p", "--dump-dom")
+    # the Wang baseline table of the first league: both settings (each ranking track holds one here;
+    # tests/test_leaderboard_ranking.py sorts a ranking table by its intervals)
+    res = chromium(page.as_uri() + "?selftest=" + quote(column) + "&table=base-0-0", tmp_path / "p", "--dump-dom")
     assert res.returncode == 0, res.stderr[-2000:]
-    assert _console(res.stderr) == []
+    assert console(res.stderr) == []
     m = re.search(r'<pre id="selftest">(.*?)</pre>', res.stdout, re.S)
     got = json.loads(html.unescape(m.group(1)))
     before = got["before"]
     key = (lambda s: float(s)) if numeric else (lambda s: s)
-    assert len(before) == 2 and got["table"] == "rank-0-0"
+    assert len(before) == 2 and got["table"] == "base-0-0"
     assert got["first"] == sorted(before, key=key) and got["first_dir"] == "asc"
     assert got["second"] == sorted(before, key=key, reverse=True) and got["second_dir"] == "desc"
     # the DOM itself was reordered: the dumped table's rows follow the last (descending) sort
-    tbl = re.search(r'<table class="sortable" id="rank-0-0">.*?</table>', res.stdout, re.S).group(0)
+    tbl = re.search(r'<table class="sortable" id="base-0-0">.*?</table>', res.stdout, re.S).group(0)
     heads = [html.unescape(h) for h in re.findall(r"<th[^>]*>(.*?)</th>", tbl)]
     rows = re.findall(r"<tr[^>]*>(.*?)</tr>", tbl.split("<tbody>", 1)[1], re.S)
     cells = [html.unescape(re.findall(r"<td[^>]*>(.*?)</td>", r)[heads.index(column)]) for r in rows]
@@ -256,9 +264,9 @@ def test_chromium_renders_without_console_errors_and_the_table_sorts(runs, tmp_p
 @needs_chromium
 def test_chromium_screenshot(runs, tmp_path):
     shot = tmp_path / "leaderboard.png"
-    res = _chromium((runs["out"] / "leaderboard.html").as_uri(), tmp_path / "p", "--window-size=1280,1600",
+    res = chromium((runs["out"] / "leaderboard.html").as_uri(), tmp_path / "p", "--window-size=1280,1600",
                     f"--screenshot={shot}", "--hide-scrollbars")
-    assert res.returncode == 0 and _console(res.stderr) == []
+    assert res.returncode == 0 and console(res.stderr) == []
     import matplotlib.image
 
     img = matplotlib.image.imread(shot)

@@ -14,6 +14,7 @@ from bench.cli import main
 from bench.report import league_ranking
 from bench.report.leaderboard import read_source, leagues
 from bench.sweep.results import COLUMNS, rows_to_csv, write_manifest
+from conftest import chromium, console, needs_chromium
 
 KEYS = [11, 22, 33, 44]
 LEVELS = [("noise_uniform", "noise", {"amplitude": 0.001}), ("noise_uniform", "noise", {"amplitude": 0.003}),
@@ -167,3 +168,66 @@ def test_same_protocol_runs_share_a_league(tmp_path):
     two = _run(tmp_path / "two", {"cho-var": ("cho2007_variance", spread(0.2), 0.0002)})
     lgs = leagues([read_source(one), read_source(two)])
     assert len(lgs) == 1 and set(lgs[0].ranking["method setting"]) == {"cho", "cho-var"}
+
+
+# -- the page in headless Chromium ------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def board(tmp_path_factory):
+    """A page with two targets (curves, area), two tracks and a two-setting track."""
+    root = tmp_path_factory.mktemp("page")
+    run = _run(root / "r", {"cho@0.01": ("cho2007_mean", spread(0.12), 0.0001),
+                            "cho@0.04": ("cho2007_mean", spread(0.06), 0.0004),
+                            "chovar@0.01": ("cho2007_variance", spread(0.3), 0.0001),
+                            "chovar@0.04": ("cho2007_variance", spread(0.01), 0.0004),
+                            "ohbuchi@0.01": ("ohbuchi2002_spectral", spread(0.02), 0.0001),
+                            "ohbuchi@0.04": ("ohbuchi2002_spectral", spread(0.0), 0.0004)})
+    assert main(["leaderboard", str(run), "--out", str(root / "o"), "--no-render"]) == 0
+    return root / "o" / "leaderboard.html"
+
+
+@needs_chromium
+def test_chromium_shows_intervals_tracks_and_the_curve_at_1280_px(board, tmp_path):
+    import html as html_mod
+
+    res = chromium(board.as_uri() + "?selftest=error&table=rank-0-0-0", tmp_path / "p", "--dump-dom",
+                   "--window-size=1280,1000")
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert console(res.stderr) == []
+    got = json.loads(html_mod.unescape(re.search(r'<pre id="selftest">(.*?)</pre>', res.stdout, re.S).group(1)))
+    # the blind track at 0.01 %: two settings, sorted by the error's value (the interval below it is not sorted on)
+    values = [float(c.split("[")[0]) for c in got["before"]]
+    assert len(values) == 2 and got["first"] == sorted(got["before"], key=lambda c: float(c.split("[")[0]))
+    assert got["second"] == sorted(got["before"], key=lambda c: float(c.split("[")[0]), reverse=True)
+    assert all(re.fullmatch(r"\d\.\d{3}\[\d\.\d{3}, \d\.\d{3}\]", c) for c in got["before"])  # value + interval
+    images = dict(got["images"])
+    assert images["img-tradeoff"] > 0  # the trade-off curve decoded
+    assert got["page_width"] <= 1280  # nothing off the right edge at 1280 px
+    dom = res.stdout
+    assert "<h4>cow: blind, multi-bit (score BER)</h4>" in dom and "<h4>cow: non-blind, multi-bit (score BER)</h4>" in dom
+    assert league_ranking.NOTE_ONE_TRACK in html_mod.unescape(dom)
+    assert "ranked by area" in dom
+
+
+@needs_chromium
+def test_tables_without_javascript(board, tmp_path):
+    """The tables are in the page's markup (the script only makes headers clickable): drawn without
+    JavaScript (in a sandboxed iframe, where scripts do not run; headless Chromium cannot take a
+    screenshot with JavaScript off altogether) the page is the same picture, pixel for pixel."""
+    import matplotlib.image
+
+    page = board.read_text()
+    tbl = re.search(r'<table class="sortable" id="rank-0-0-0">.*?</table>', page, re.S).group(0)
+    assert len(re.findall(r"<tr", tbl)) == 3 and tbl.count('class="ci"') >= 2  # header + 2 settings, intervals
+    shots = []
+    for name, sandbox in (("js", None), ("nojs", "allow-same-origin")):
+        shot, frame = tmp_path / f"{name}.png", tmp_path / f"{name}.html"
+        attr = "" if sandbox is None else f'sandbox="{sandbox}" '
+        frame.write_text(f'<!DOCTYPE html><html><body style="margin:0"><iframe {attr}'
+                         f'src="{board.as_uri()}" style="border:0;width:1280px;height:1600px"></iframe></body></html>')
+        res = chromium(frame.as_uri(), tmp_path / f"p-{name}", "--window-size=1280,1600", "--hide-scrollbars",
+                       "--allow-file-access-from-files", f"--screenshot={shot}")
+        blocked = [m for m in console(res.stderr) if "Blocked script execution" in m]
+        assert res.returncode == 0 and console(res.stderr) == blocked and bool(blocked) == (name == "nojs")
+        shots.append(matplotlib.image.imread(shot))
+    assert shots[0].shape == shots[1].shape == (1600, 1280, shots[0].shape[2])
+    assert shots[0][..., :3].min() < 0.2 and np.array_equal(shots[0], shots[1])

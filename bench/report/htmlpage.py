@@ -3,9 +3,11 @@
 No network: every image is a base64 PNG data URI, the style and the script are inline (a few
 lines of vanilla JavaScript: clicking a header of a ``table.sortable`` sorts its rows, numbers by
 value with empty cells last, text by code point; a second click reverses). Opened as
-``leaderboard.html?selftest=COLUMN`` the page clicks the header ``COLUMN`` of its first sortable
-table twice and writes the column's cells before and after each click, as JSON, into
-``<pre id="selftest">`` (read back by the headless-Chromium test from ``--dump-dom``).
+``leaderboard.html?selftest=COLUMN[&table=ID]`` the page, once loaded, clicks the header ``COLUMN``
+of the table ``ID`` (default: its first sortable table) twice and writes the column's cells before
+and after each click, every image's natural width and the page's scroll width, as JSON, into
+``<pre id="selftest">`` (read back by the headless-Chromium test from ``--dump-dom``). The tables
+are plain HTML: without JavaScript they show the same, unsorted.
 """
 from __future__ import annotations
 
@@ -54,17 +56,23 @@ SCRIPT = """
     th.addEventListener("click", function(){ sortBy(th); });
   });
   var m = /[?&]selftest(?:=([^&]*))?/.exec(location.search);
-  if (m) {  // click a header of the first sortable table twice; record the column after each click
+  if (m) { window.addEventListener("load", function(){  // after every image: their sizes are known
+    // click a header of the table (?table=ID, else the first sortable one) twice; record the column after each click
     var want = decodeURIComponent(m[1] || "method setting"), out = document.getElementById("selftest");
-    var table = document.querySelector("table.sortable"), heads = table.tHead.rows[0].cells, i = -1;
+    var tm = /[?&]table=([^&]*)/.exec(location.search);
+    var table = tm ? document.getElementById(decodeURIComponent(tm[1])) : document.querySelector("table.sortable");
+    if (!table) { out.textContent = JSON.stringify({error: "no table " + (tm ? tm[1] : "")}); return; }
+    var heads = table.tHead.rows[0].cells, i = -1;
     for (var k = 0; k < heads.length; k++) { if (heads[k].textContent === want) i = k; }
     if (i < 0) { out.textContent = JSON.stringify({error: "no column " + want}); return; }
     var col = function(){ return Array.prototype.map.call(table.tBodies[0].rows, function(r){ return r.cells[i].textContent; }); };
     var res = {table: table.id, column: want, before: col()};
     heads[i].click(); res.first = col(); res.first_dir = heads[i].getAttribute("data-dir");
     heads[i].click(); res.second = col(); res.second_dir = heads[i].getAttribute("data-dir");
+    res.images = Array.prototype.map.call(document.images, function(im){ return [im.id || im.alt, im.naturalWidth]; });
+    res.page_width = document.documentElement.scrollWidth;
     out.textContent = JSON.stringify(res);
-  }
+  }); }
 })();
 """
 
