@@ -1,13 +1,18 @@
-# The leaderboard sweep (issue 17, docs/leaderboard.md): every built-in method of `meshmark methods`
+# The leaderboard sweep (issues 17 and 24, docs/leaderboard.md): every built-in method of `meshmark methods`
 # under both protocols of Wang et al. 2010 (../shared/docs/wang2010-protocol.md), on its Bunny and Venus.
-#   Geometric  - strength calibrated to d_MRMS = 0.02 % of the diagonal (mrms target 0.0002);
+#   Geometric  - strength calibrated to d_MRMS = 0.005, 0.01, 0.02 and 0.04 % of the diagonal (mrms targets
+#                0.00005 ... 0.0004; 0.02 % is the benchmark's own): one league with four targets, so the page
+#                draws the robustness-distortion trade-off per method and ranks by the area under it;
 #   Perceptual - strength calibrated to MSDM2 = 0.15.
-# Each calibration target is one league of the leaderboard. 64-bit payload, 5 keys (= trials with
-# random payloads and keys), the benchmark's attack levels (as configs/wang2010.yaml).
-# Methods: the seed paper's average_normal as written (faithful, configs/paper-beat.yaml) and the
-# setting that beats it (beat, same file; alpha is calibrated here), Cho 2007 mean and variance,
-# Ohbuchi 2002 spectral, Wang 2011 moments (defaults of `meshmark methods`, alpha calibrated).
-# About an hour on 2 cores:
+# A label is `method@target`, except at 0.02 % where it stays `method-geometric`, the label of the one-target run of
+# issue 17: its 2760 cells in results/leaderboard/cells are then reused (a cell's store key holds the label). The
+# page joins the targets of one method into a curve by the labels' common start (`beat`, `cho-mean`, ...).
+# 64-bit payload, 5 keys (= trials with random payloads and keys), the benchmark's attack levels (as
+# configs/wang2010.yaml). Methods: the seed paper's average_normal as written (faithful, configs/paper-beat.yaml) and
+# the setting that beats it (beat, same file; alpha is calibrated here), Cho 2007 mean and variance, Ohbuchi 2002
+# spectral, Wang 2011 moments (defaults of `meshmark methods`, alpha calibrated).
+# 6 methods x 5 targets x 2 models x 5 keys = 300 embeddings, 6900 cells; from the one-target run's cell store
+# 180 embeddings and 4140 cells are new: about 1.5 hours on 2 cores (the 2760 cells took 43 min):
 #   meshmark run configs/leaderboard.yaml && meshmark leaderboard results/leaderboard --out results/leaderboard/board
 name: leaderboard
 output: results/leaderboard
@@ -19,50 +24,122 @@ models:
   - ../../shared/models/venus_jigsaw_remesh_14303v_28602f.stl
 methods:
   - name: average_normal
-    label: faithful-geometric
+    label: faithful@0.005
     params: &faithful {n_bits: 64, capacity: 0.05, exclusion_rings: 2}
-    calibrate: &geometric {metric: mrms, target: 0.0002}
+    calibrate: &g005 {metric: mrms, target: 0.00005}
+  - name: average_normal
+    label: faithful@0.01
+    params: *faithful
+    calibrate: &g01 {metric: mrms, target: 0.0001}
+  - name: average_normal
+    label: faithful-geometric
+    params: *faithful
+    calibrate: &g02 {metric: mrms, target: 0.0002}
+  - name: average_normal
+    label: faithful@0.04
+    params: *faithful
+    calibrate: &g04 {metric: mrms, target: 0.0004}
   - name: average_normal
     label: faithful-perceptual
     params: *faithful
     calibrate: &perceptual {metric: msdm2, target: 0.15}
   - name: average_normal
-    label: beat-geometric
+    label: beat@0.005
     params: &beat {n_bits: 64, capacity: 0.05, exclusion_rings: 2, shape: bump, bump_rings: 2, spread: 8,
-                   frame_fit: procrustes_all, align: icp_refine}
-    calibrate: *geometric
+              frame_fit: procrustes_all, align: icp_refine}
+    calibrate: *g005
+  - name: average_normal
+    label: beat@0.01
+    params: *beat
+    calibrate: *g01
+  - name: average_normal
+    label: beat-geometric
+    params: *beat
+    calibrate: *g02
+  - name: average_normal
+    label: beat@0.04
+    params: *beat
+    calibrate: *g04
   - name: average_normal
     label: beat-perceptual
     params: *beat
     calibrate: *perceptual
   - name: cho2007_mean
-    label: cho-mean-geometric
+    label: cho-mean@0.005
     params: &bits {n_bits: 64}
-    calibrate: *geometric
+    calibrate: *g005
+  - name: cho2007_mean
+    label: cho-mean@0.01
+    params: *bits
+    calibrate: *g01
+  - name: cho2007_mean
+    label: cho-mean-geometric
+    params: *bits
+    calibrate: *g02
+  - name: cho2007_mean
+    label: cho-mean@0.04
+    params: *bits
+    calibrate: *g04
   - name: cho2007_mean
     label: cho-mean-perceptual
     params: *bits
     calibrate: *perceptual
   - name: cho2007_variance
+    label: cho-variance@0.005
+    params: *bits
+    calibrate: *g005
+  - name: cho2007_variance
+    label: cho-variance@0.01
+    params: *bits
+    calibrate: *g01
+  - name: cho2007_variance
     label: cho-variance-geometric
     params: *bits
-    calibrate: *geometric
+    calibrate: *g02
+  - name: cho2007_variance
+    label: cho-variance@0.04
+    params: *bits
+    calibrate: *g04
   - name: cho2007_variance
     label: cho-variance-perceptual
     params: *bits
     calibrate: *perceptual
   - name: ohbuchi2002_spectral
+    label: ohbuchi@0.005
+    params: *bits
+    calibrate: *g005
+  - name: ohbuchi2002_spectral
+    label: ohbuchi@0.01
+    params: *bits
+    calibrate: *g01
+  - name: ohbuchi2002_spectral
     label: ohbuchi-geometric
     params: *bits
-    calibrate: *geometric
+    calibrate: *g02
+  - name: ohbuchi2002_spectral
+    label: ohbuchi@0.04
+    params: *bits
+    calibrate: *g04
   - name: ohbuchi2002_spectral
     label: ohbuchi-perceptual
     params: *bits
     calibrate: *perceptual
   - name: wang2011_moments
+    label: wang2011@0.005
+    params: *bits
+    calibrate: *g005
+  - name: wang2011_moments
+    label: wang2011@0.01
+    params: *bits
+    calibrate: *g01
+  - name: wang2011_moments
     label: wang2011-geometric
     params: *bits
-    calibrate: *geometric
+    calibrate: *g02
+  - name: wang2011_moments
+    label: wang2011@0.04
+    params: *bits
+    calibrate: *g04
   - name: wang2011_moments
     label: wang2011-perceptual
     params: *bits

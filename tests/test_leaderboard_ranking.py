@@ -132,6 +132,13 @@ def test_two_targets_give_curves_ranked_by_area(tmp_path):
     assert 'id="img-tradeoff"' in page and "ranked by area" in page
 
 
+def test_curve_names():
+    assert league_ranking.curve_name(["wang2011-geometric", "wang2011@0.005", "wang2011@0.04"]) == "wang2011"
+    assert league_ranking.curve_name(["low@0.01", "low@0.04"]) == "low"
+    assert league_ranking.curve_name(["a-x-0.005", "a-x-0.01"]) == "a-x"
+    assert league_ranking.curve_name(["one", "two"]) == "one / two"
+
+
 def test_pareto_front():
     # (1, 0.5) and (2, 0.1) are not dominated; (2, 0.6) is dominated by (1, 0.5); equal points both stay
     front = league_ranking.pareto_front([1, 2, 2, 3, 3], [0.5, 0.1, 0.6, 0.1, 0.1])
@@ -202,6 +209,7 @@ def test_chromium_shows_intervals_tracks_and_the_curve_at_1280_px(board, tmp_pat
     images = dict(got["images"])
     assert images["img-tradeoff"] > 0  # the trade-off curve decoded
     assert got["page_width"] <= 1280  # nothing off the right edge at 1280 px
+    assert not [t for t in got["overflowing"] if t.startswith(("rank-", "area-"))]  # no ranking table scrolls
     dom = res.stdout
     assert "<h4>cow: blind, multi-bit (score BER)</h4>" in dom and "<h4>cow: non-blind, multi-bit (score BER)</h4>" in dom
     assert league_ranking.NOTE_ONE_TRACK in html_mod.unescape(dom)

@@ -5,7 +5,8 @@ lines of vanilla JavaScript: clicking a header of a ``table.sortable`` sorts its
 value with empty cells last, text by code point; a second click reverses). Opened as
 ``leaderboard.html?selftest=COLUMN[&table=ID]`` the page, once loaded, clicks the header ``COLUMN``
 of the table ``ID`` (default: its first sortable table) twice and writes the column's cells before
-and after each click, every image's natural width and the page's scroll width, as JSON, into
+and after each click, every image's natural width, the page's scroll width and the tables wider than the page (which
+scroll), as JSON, into
 ``<pre id="selftest">`` (read back by the headless-Chromium test from ``--dump-dom``). The tables
 are plain HTML: without JavaScript they show the same, unsorted.
 """
@@ -21,10 +22,10 @@ import pandas as pd
 STYLE = """
 body{font:14px/1.45 system-ui,-apple-system,"Segoe UI",sans-serif;margin:24px auto;max-width:1280px;padding:0 16px;color:#222}
 h1{font-size:24px;margin-bottom:4px}h2{margin-top:36px;border-bottom:2px solid #ddd;padding-bottom:4px}
-h3{margin-top:22px}table{border-collapse:collapse;margin:8px 0 16px;font-size:13px}
+h3{margin-top:22px}table{border-collapse:collapse;margin:8px 0 16px;font-size:12.5px}
 th,td{border-bottom:1px solid #e3e3e3;padding:3px 6px;text-align:right;white-space:nowrap}
 th{background:#f4f4f4;position:sticky;top:0;white-space:normal;vertical-align:bottom}td.t,th.t{text-align:left}
-td.t{white-space:normal;min-width:5em}.ci{display:block;font-size:11px;color:#666}
+td.t{white-space:normal;min-width:6.5em}.ci{display:block;font-size:10.5px;color:#666}
 table.sortable th{cursor:pointer;user-select:none}table.sortable th:hover{background:#e8eefc}
 th[data-dir=asc]::after{content:" \\25B2"}th[data-dir=desc]::after{content:" \\25BC"}
 tr.first td{background:#eef8ee}.note{background:#fff8e1;border-left:4px solid #f0b400;padding:6px 10px;margin:8px 0}
@@ -71,6 +72,8 @@ SCRIPT = """
     heads[i].click(); res.second = col(); res.second_dir = heads[i].getAttribute("data-dir");
     res.images = Array.prototype.map.call(document.images, function(im){ return [im.id || im.alt, im.naturalWidth]; });
     res.page_width = document.documentElement.scrollWidth;
+    res.overflowing = Array.prototype.filter.call(document.querySelectorAll("div.scroll"), function(d){
+      return d.scrollWidth > d.clientWidth; }).map(function(d){ return d.firstChild.id; });  // tables that scroll
     out.textContent = JSON.stringify(res);
   }); }
 })();

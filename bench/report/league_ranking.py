@@ -134,8 +134,12 @@ def curve_key(row: pd.Series) -> str:
     return json.dumps([row["model"], row["run"], row["method"], params], sort_keys=True)
 
 
+SEPARATORS = "-_@=/ "
+
+
 def curve_name(labels) -> str:
-    """The labels' common start, without a trailing target ('beat@0.01' and 'beat@0.02' -> 'beat')."""
+    """The labels' common start up to a separator ('beat@0.01', 'beat-geometric' -> 'beat';
+    'low@0.01', 'low@0.04' -> 'low'); all the labels when they share none."""
     labels = sorted(set(labels))
     if len(labels) == 1:
         return labels[0]
@@ -143,7 +147,10 @@ def curve_name(labels) -> str:
     for lb in labels[1:]:
         while not lb.startswith(common):
             common = common[:-1]
-    return re.sub(r"[-_@= .%0-9]+$", "", common) or " / ".join(labels)
+    if not all(len(lb) > len(common) and lb[len(common)] in SEPARATORS for lb in labels):
+        cut = max(common.rfind(c) for c in SEPARATORS)
+        common = common[:cut] if cut >= 0 else ""
+    return common.rstrip(SEPARATORS) or " / ".join(labels)
 
 
 def settings_table(d: pd.DataFrame, c: pd.DataFrame) -> tuple[pd.DataFrame, dict]:
