@@ -1,6 +1,8 @@
 """Issue 12: the public Python API (``bench.run_sweep``) is what ``meshmark run`` calls."""
 from __future__ import annotations
 
+import json
+
 import pandas as pd
 
 import bench
@@ -33,6 +35,20 @@ def test_cli_and_api_write_the_same_csv(tmp_path):
     drop = ["t_embed_s", "t_attack_s", "t_extract_s"]
     a = pd.read_csv(tmp_path / "cli" / "results.csv").drop(columns=drop)
     pd.testing.assert_frame_equal(a, res.frame().drop(columns=drop))
+    ran = res.stats.pop("execution")
     assert res.stats == {"reused_cells": 0, "run_cells": 2, "embeddings": 1} and res.n_errors == 0
+    # what ran (issue 24): the two cells on a local pool, one worker per core (at most two), sharing the cores
+    from bench.sweep.config import cpu_cores
+    from bench.sweep.executors import threads_per_worker
+
+    workers = min(cpu_cores(), 2)
+    want = ({"executor": "local", "scheduler": None, "workers": workers, "threads": threads_per_worker(workers)}
+            if workers > 1 else {"executor": "in-process", "scheduler": None, "workers": 1, "threads": None})
+    assert ran == want
+    manifest = json.loads((tmp_path / "py" / "manifest.json").read_text())
+    assert manifest["execution"] == dict(ran, jobs=cpu_cores(), run_cells=2)
+    assert manifest["config"]["executor"] == "local" and manifest["config"]["scheduler"] is None
     again = bench.run(cfg, out=tmp_path / "py")  # resumed: every cell from the store, report current
     assert again.unchanged and again.stats["run_cells"] == 0
+    # nothing ran: no workers, and the manifest says so
+    assert again.stats["execution"]["workers"] == 0

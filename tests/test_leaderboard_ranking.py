@@ -239,3 +239,11 @@ def test_tables_without_javascript(board, tmp_path):
         shots.append(matplotlib.image.imread(shot))
     assert shots[0].shape == shots[1].shape == (1600, 1280, shots[0].shape[2])
     assert shots[0][..., :3].min() < 0.2 and np.array_equal(shots[0], shots[1])
+
+
+def test_the_page_is_deterministic(board, tmp_path):
+    """Seeded bootstrap and sign flips: the same run folder gives the same bytes."""
+    run = board.parent.parent / "r"
+    assert main(["leaderboard", str(run), "--out", str(tmp_path / "again"), "--no-render"]) == 0
+    for name in ("leaderboard.md", "leaderboard.tex", "leaderboard.html"):
+        assert (tmp_path / "again" / name).read_bytes() == (board.parent / name).read_bytes()
