@@ -258,7 +258,7 @@ def plots(lg: League) -> dict[str, bytes]:
     with tempfile.TemporaryDirectory() as tmp:
         paths = plot_results(h1.drop(columns=["setting"]), Path(tmp), formats=("png",))
         paths += plot_distortion_scatter(lg.data, Path(tmp))
-        if len(lg.area):
+        if len(lg.targets) > 1 and len(lg.ranking):
             paths += plot_tradeoff(tradeoff_points(lg), Path(tmp), lg.title)
         return {p.stem: p.read_bytes() for p in paths}
 

@@ -80,10 +80,10 @@ def league_blocks(lg, i: int, target_title) -> list[tuple]:
                 out.append(("note", f"{model}, {track}: {NOTE_ONE_TRACK}"))
             caption = f"{lg.title}, {target_title(lg.metric, target) + ', ' if several else ''}{model}, {track}"
             out.append(("table", f"rank-{i}-{ti}-{j}", ranking_display(b), caption))
-    if len(lg.area):
-        out += [("h", 3, "Trade-off: error against embedding distortion"), ("note", AREA_LINE)]
-        if "tradeoff" in lg.figures:
-            out.append(("img", "tradeoff"))
+    if len(lg.targets) > 1 and len(r):
+        out += [("h", 3, "Trade-off: error against embedding distortion"), ("note", AREA_LINE), ("img", "tradeoff")]
+        if not len(lg.area):
+            out.append(("note", "No method has a setting at every target of this league: no area to rank by."))
         for j, ((model, track), b) in enumerate(lg.area.groupby(["model", "track"], sort=False)):
             out.append(("h", 4, f"{model}: {track}, ranked by area"))
             if len(b) == 1:

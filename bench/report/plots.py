@@ -103,6 +103,8 @@ def plot_tradeoff(points: pd.DataFrame, out_dir: Path, title: str = "", formats=
     curve (solid: blind, dashed: non-blind), the non-dominated front (``front``) ringed and joined.
 
     ``points``: columns model, curve, track, x, y, lo, hi, front; ``points.attrs['xlabel']``."""
+    if points.empty:
+        return []
     plt = pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     models = list(dict.fromkeys(points["model"]))
