@@ -117,6 +117,8 @@ def test_executor_dask_in_the_config_starts_a_local_cluster(config, local_csv, t
     out = tmp_path / "out"
     assert main(["run", str(cfg), "--out", str(out), "--quiet"]) == 0
     assert _csv(out / "results.csv") == local_csv
+    ran = json.loads((out / "manifest.json").read_text())["execution"]
+    assert (ran["executor"], ran["cluster"], ran["scheduler"], ran["workers"]) == ("dask", "LocalCluster", None, 2)
 
 
 def test_local_cluster_workers_get_the_thread_cap_and_no_malloc_trim(monkeypatch):

@@ -247,3 +247,21 @@ def test_the_page_is_deterministic(board, tmp_path):
     assert main(["leaderboard", str(run), "--out", str(tmp_path / "again"), "--no-render"]) == 0
     for name in ("leaderboard.md", "leaderboard.tex", "leaderboard.html"):
         assert (tmp_path / "again" / name).read_bytes() == (board.parent / name).read_bytes()
+
+
+def test_protocol_names_seed_keys_and_versions_and_is_rebuilt_for_an_old_manifest(tmp_path):
+    from bench.sweep import protocol as proto
+
+    run = _run(tmp_path / "r", {"cho": ("cho2007_mean", spread(0.1), 0.0002)})
+    m = json.loads((run / "manifest.json").read_text())
+    # resolved levels: the registry's defaults are filled in
+    assert {"attack": "quantize", "level": {"bits": 9}, "trials": 1} in m["protocol"]["attacks"]
+    assert m["protocol"]["keys"] == KEYS and m["protocol"]["models"] == ["ab" * 32]
+    # a manifest written before fingerprints: the same protocol rebuilt from its config, models, packages
+    old = {k: v for k, v in m.items() if k not in ("protocol", "protocol_sha256")}
+    assert proto.fingerprint(proto.from_manifest(old)) == m["protocol_sha256"]
+    other = dict(m["config"], seed=6, keys=2)
+    p2 = proto.protocol(other, m["models"], dict(m["packages"], pymeshlab="0.0-other"))
+    diffs = proto.differences(m["protocol"], p2)
+    assert "seed: 5 vs 6" in diffs and f"versions.pymeshlab: {m['packages']['pymeshlab']} vs 0.0-other" in diffs
+    assert any(d.startswith("keys: [11, 22, 33, 44] vs [") for d in diffs)
