@@ -1,28 +1,33 @@
 """``meshmark leaderboard``: one ranking of every method setting of one or more run folders.
 
-A run folder is what ``meshmark run`` writes: ``results.csv`` and ``manifest.json``. The rows of
-all folders are pooled and split into **leagues**, one per calibration target (metric + target,
-e.g. the Wang et al. 2010 "Geometric" protocol, d_MRMS = 0.02 % of the diagonal, and its
-"Perceptual" one, MSDM2 = 0.15; Wang et al. 2010, Sec. 3): methods are only ranked against each
-other at the same embedding distortion. Uncalibrated settings form one league of their own, with a
-note that its methods are not at equal distortion.
+A run folder is what ``meshmark run`` writes: ``results.csv`` and ``manifest.json``. Run folders
+of one **protocol** (``bench.sweep.protocol``: the fingerprint of attacks, levels, trials, keys,
+models, metrics and library versions in the manifest) are pooled; runs of different protocols are
+kept apart and a note names what differs (``pooled=True``, ``--pool``: together, with that note).
+The pooled rows are split into **leagues**, one per calibration metric (Wang et al. 2010, Sec. 3:
+the "Geometric" protocol calibrates d_MRMS, the "Perceptual" one MSDM2): methods are only ranked
+against each other at the same embedding distortion, at each **target** of the metric the league
+holds. Uncalibrated settings form one league of their own, with a note that its methods are not
+at equal distortion.
 
-Within a league, per model, a setting's **error** is the mean BER (``1 - rho`` for a zero-bit
-setting: 0 = perfect, 1 = no correlation, 2 = inverted) over the geometry attacks
-(``bench.report.run_report.GEOMETRY_FAMILIES``), every level weighted alike, exactly the "average over
-geometry attacks" row of the report's robustness table (``bench.report.run_report.robustness``, whose level
-means are reused here); the per-family columns are the means of the same level means within a
-family. Beside it: embedding d_MRMS and MSDM2, capacity, embedding and extraction time
-(``bench.report.run_report.baseline``) and blindness (the method's registry entry; the ``command`` method
-says it in its ``blind`` parameter). Settings are ranked by error, ties share a rank.
+Within a league, per target, model and **track** (blind / non-blind x zero-bit / multi-bit), a
+setting's **error** is the mean BER (``1 - rho`` for a zero-bit setting: 0 = perfect, 1 = no
+correlation, 2 = inverted) over the geometry attacks (``bench.report.run_report.GEOMETRY_FAMILIES``),
+every level weighted alike, the "average over geometry attacks" row of the report's robustness
+table; the per-family columns average the same level means within a family. Each comes with a 95 %
+bootstrap interval, and ranks admit ties decided by a paired test (``bench.report.league_ranking``,
+``bench.report.ranking_stats``). With several targets, the settings of a method form a trade-off
+curve (error against embedding distortion), drawn with the non-dominated front and ranked by its
+area. Beside the error: embedding d_MRMS and MSDM2, capacity, embedding and extraction time
+(``bench.report.run_report.baseline``).
 
 Deviation from Wang et al. 2010: the benchmark reports per-attack tables and leaves the
 aggregation to the reader; the single geometry average used for the ranking is ours (the same
 average the report prints) and the per-family columns show what it hides.
 
 Outputs (all through ``bench.sweep.results.atomic_write``): ``leaderboard.md``, ``leaderboard.tex``
-(booktabs) and ``leaderboard.html``, one self-contained page (``bench.report.htmlpage``): sortable tables,
-the Wang tables per model, the robustness curves per family, the robustness-vs-distortion scatter
+(booktabs), both laid out by ``bench.report.leaderboard_text``, and ``leaderboard.html``, one
+self-contained page (``bench.report.htmlpage``): sortable tables, the trade-off figure, the Wang tables per model, the robustness curves per family, the robustness-vs-distortion scatter
 and a shaded rendering of each setting's watermarked model with its MSDM2 local map. The
 renderings embed again with the setting's first key, from the manifest's model path and the row's
 ``method_params`` with the calibrated ``strength`` put back into the calibrated parameter (the
