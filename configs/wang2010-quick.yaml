@@ -26,9 +26,11 @@ attacks:
   - name: quantize
     levels: {bits: [11, 10, 9, 8, 7]}
   - name: subdivide_midpoint
-  - name: subdivide_sqrt3
-  - name: subdivide_loop
-  - name: simplify
+  - name: subdivide_sqrt3     # the tool's CGAL 3.x Sqrt3_1step (docs/attacks.md)
+    levels: {relax: in_place}
+  - name: subdivide_loop      # the tool's CGAL 3.x Loop_mask_3 (docs/attacks.md)
+    levels: {rule: cgal3}
+  - name: simplify_lindstrom_turk   # the tool's CGAL edge collapse, stopped at an edge count
     levels: {edges_removed: [0.1, 0.3, 0.5, 0.7, 0.9]}
-metrics: [mrms, hausdorff, msdm2]
+metrics: [mrms, hausdorff, msdm, msdm2]
 attack_metrics: [mrms]

@@ -4,7 +4,8 @@
 # distortion the benchmark published for that method and protocol (../shared/docs/wang2010-protocol.md):
 #   Cho 2007       Perceptual: MSDM 0.19            Geometric: d_MRMS 0.012 % of the diagonal
 #   Wang 2011      Perceptual: MSDM 0.14            Geometric: d_MRMS 0.018 %
-# Our reading: the benchmark measured MSDM (2006); we calibrate MSDM2 (2011) to the same value.
+# Under the tool's definitions (issue 22): Perceptual calibrated on MSDM (2006, `msdm`, equal to MEPP v1's
+# component), Loop and √3 as CGAL 3.x made them (rule: cgal3, relax: in_place); MSDM2 is measured too.
 # The benchmark does not say which of Cho's two methods it ran: both are here. 64-bit payload,
 # 5 keys, the published attacks and levels (the results page publishes no simplification row).
 # meshmark run configs/wang2010-venus.yaml && meshmark report results/wang2010-venus
@@ -19,7 +20,7 @@ methods:
   - name: cho2007_mean
     label: cho-I-perceptual
     params: &bits {n_bits: 64}
-    calibrate: {metric: msdm2, target: 0.19}
+    calibrate: {metric: msdm, target: 0.19}
   - name: cho2007_mean
     label: cho-I-geometric
     params: *bits
@@ -27,7 +28,7 @@ methods:
   - name: cho2007_variance
     label: cho-II-perceptual
     params: *bits
-    calibrate: {metric: msdm2, target: 0.19}
+    calibrate: {metric: msdm, target: 0.19}
   - name: cho2007_variance
     label: cho-II-geometric
     params: *bits
@@ -35,7 +36,7 @@ methods:
   - name: wang2011_moments
     label: wang2011-perceptual
     params: *bits
-    calibrate: {metric: msdm2, target: 0.14}
+    calibrate: {metric: msdm, target: 0.14}
   - name: wang2011_moments
     label: wang2011-geometric
     params: *bits
@@ -54,7 +55,9 @@ attacks:
   - name: quantize
     levels: {bits: [11, 10, 9, 8, 7]}
   - name: subdivide_midpoint
-  - name: subdivide_sqrt3
-  - name: subdivide_loop
-metrics: [mrms, hausdorff, msdm2]
+  - name: subdivide_sqrt3     # the tool's CGAL 3.x Sqrt3_1step (docs/attacks.md)
+    levels: {relax: in_place}
+  - name: subdivide_loop      # the tool's CGAL 3.x Loop_mask_3 (docs/attacks.md)
+    levels: {rule: cgal3}
+metrics: [mrms, hausdorff, msdm, msdm2]
 attack_metrics: [mrms]

@@ -2,7 +2,7 @@
 # model: 64-bit payload, 5 trials with random payloads and keys (keys: 5, one attack trial each),
 # the benchmark's levels for every attack, and both protocols:
 #   Geometric  - strength calibrated to d_MRMS = 0.02 % of the diagonal (mrms target 0.0002);
-#   Perceptual - strength calibrated to MSDM2 = 0.15.
+#   Perceptual - strength calibrated to MSDM = 0.15 (MSDM 2006 as the tool computes it; MSDM2 measured too).
 # Models: the 34.8 k hole-filled Bunny (the benchmark's count) and Venus (a remesh of the
 # benchmark's Venus), from ../shared/models (paths relative to this file).
 # meshmark run configs/wang2010.yaml && meshmark report results/wang2010
@@ -22,7 +22,7 @@ methods:
   - name: average_normal
     label: paper-perceptual
     params: {n_bits: 64, capacity: 0.05}
-    calibrate: {metric: msdm2, target: 0.15}
+    calibrate: {metric: msdm, target: 0.15}
 keys: 5
 attacks:
   - name: similarity
@@ -37,9 +37,11 @@ attacks:
   - name: quantize
     levels: {bits: [11, 10, 9, 8, 7]}
   - name: subdivide_midpoint
-  - name: subdivide_sqrt3
-  - name: subdivide_loop
-  - name: simplify
+  - name: subdivide_sqrt3     # the tool's CGAL 3.x Sqrt3_1step (docs/attacks.md)
+    levels: {relax: in_place}
+  - name: subdivide_loop      # the tool's CGAL 3.x Loop_mask_3 (docs/attacks.md)
+    levels: {rule: cgal3}
+  - name: simplify_lindstrom_turk   # the tool's CGAL edge collapse, stopped at an edge count
     levels: {edges_removed: [0.1, 0.3, 0.5, 0.7, 0.9]}
-metrics: [mrms, hausdorff, msdm2]
+metrics: [mrms, hausdorff, msdm, msdm2]
 attack_metrics: [mrms]
