@@ -4,7 +4,8 @@
     meshmark run configs/bin-population.yaml      # -> results/bin-population/run
     meshmark run configs/leaderboard.yaml         # -> results/leaderboard
     meshmark run configs/wang2010-venus-lambda.yaml --jobs 1   # -> results/wang2010-venus-lambda
-    python examples/benchmark_reproduction.py [--venus DIR] [--bins DIR] [--five DIR] [--smoothing DIR]
+    meshmark run configs/wang2010-venus-100k.yaml --jobs 1     # -> results/wang2010-venus-100k/run
+    python examples/benchmark_reproduction.py [--venus DIR] [--bins DIR] [--five DIR] [--smoothing DIR] [--venus100k DIR]
 
 Prints Markdown: (1) both published Venus rows of the Wang et al. 2010 benchmark beside ours,
 cell by cell, with the difference; (2) Cho's BER against the vertices per bin; (3) the
@@ -73,21 +74,34 @@ def _label(attack: str, x) -> str:
     return f"{name} {x:g}"
 
 
-def side_by_side(run: Path) -> str:
+def side_by_side(run: Path, lam: float | None = 0.1) -> str:
+    """Both published rows beside ours, cell by cell, and the mean |ours − page| of each row.
+
+    A run with several smoothing λ (``configs/wang2010-venus-100k.yaml``) is read at ``lam``."""
     d = _rows(run)
+    if lam is not None and (d.attack == "smooth_laplacian").any():
+        smooth_lam = [json.loads(lv).get("lambda_") if a == "smooth_laplacian" else lam
+                      for a, lv in zip(d.attack, d.level)]
+        d = d[[x == lam for x in smooth_lam]]
+    n_keys = d.key.nunique()
     ber = d.groupby(["method_label", "attack", "x"], dropna=False).ber.mean()
     out = []
-    emb = d.groupby("method_label")[["embed_mrms", "embed_msdm2"]].mean()
-    out.append("Embedding distortion reached (mean over the 5 keys) and the published one:\n")
-    out.append("| setting | d_MRMS | MSDM2 | published |\n| --- | ---: | ---: | --- |")
+    cols = [(c, name) for c, name in (("embed_mrms", "d_MRMS"), ("embed_msdm", "MSDM"), ("embed_msdm2", "MSDM2"))
+            if c in d and d[c].notna().any()]
+    emb = d.groupby("method_label")[[c for c, _ in cols]].mean()
+    out.append(f"Embedding distortion reached (mean over the {n_keys} keys) and the published one:\n")
+    out.append("| setting | " + " | ".join(n for _, n in cols) + " | published |\n| --- |" + " ---: |" * len(cols) + " --- |")
     for label in sorted(emb.index):
         fam = "wang2011" if label.startswith("wang2011") else "cho"
         pub = PUBLISHED_DISTORTION[fam][0 if label.endswith("perceptual") else 1]
-        out.append(f"| {label} | {emb.loc[label, 'embed_mrms'] * 100:.4f} % | {emb.loc[label, 'embed_msdm2']:.3f} | {pub} |")
+        vals = [f"{emb.loc[label, c] * 100:.4f} %" if c == "embed_mrms" else f"{emb.loc[label, c]:.3f}" for c, _ in cols]
+        out.append(f"| {label} | " + " | ".join(vals) + f" | {pub} |")
+    means = []
     for proto, col_cho, col_wang in (("perceptual", 0, 1), ("geometric", 2, 3)):
-        out.append(f"\n**{proto.capitalize()} protocol** (BER, mean of 5 keys; difference = ours - published):\n")
+        out.append(f"\n**{proto.capitalize()} protocol** (BER, mean of {n_keys} keys; difference = ours - published):\n")
         out.append("| attack | Cho published | Cho I (mean) | diff | Cho II (variance) | diff | Wang published | wang2011_moments | diff |")
         out.append("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+        diffs = {"Cho I": [], "Cho II": [], "Wang": []}
         for (attack, x), pub in PUBLISHED.items():
             def get(label):
                 try:
@@ -98,8 +112,13 @@ def side_by_side(run: Path) -> str:
                     return float(sub.iloc[0]) if len(sub) == 1 else float("nan")
             c1, c2, w = get(f"cho-I-{proto}"), get(f"cho-II-{proto}"), get(f"wang2011-{proto}")
             pc, pw = pub[col_cho], pub[col_wang]
+            for k, v, p in (("Cho I", c1, pc), ("Cho II", c2, pc), ("Wang", w, pw)):
+                if v == v:
+                    diffs[k].append(abs(v - p))
             out.append(f"| {_label(attack, x)} | {pc:.2f} | {c1:.3f} | {c1 - pc:+.3f} | {c2:.3f} | {c2 - pc:+.3f} | "
                        f"{pw:.2f} | {w:.3f} | {w - pw:+.3f} |")
+        means.append(f"{proto.capitalize()}: " + ", ".join(f"{k} {sum(v) / len(v):.3f}" for k, v in diffs.items() if v))
+    out.append("\nMean |ours − published| over the attack levels: " + "; ".join(means) + ".")
     return "\n".join(out)
 
 
@@ -177,8 +196,11 @@ def main() -> None:
     ap.add_argument("--bins", default="results/bin-population/run")
     ap.add_argument("--five", default="results/leaderboard")
     ap.add_argument("--smoothing", default="results/wang2010-venus-lambda")
+    ap.add_argument("--venus100k", default="results/wang2010-venus-100k/run")
     args = ap.parse_args()
     for title, fn, path in (("Published rows beside ours", side_by_side, args.venus),
+                            ("Published rows beside ours, the 100.8 k Venus (λ = 0.1)", side_by_side, args.venus100k),
+                            ("Smoothing λ, the 100.8 k Venus", smoothing_lambda, args.venus100k),
                             ("Bin population", bin_population, args.bins),
                             ("Five methods, the Wang protocol", five_methods, args.five),
                             ("Smoothing λ", smoothing_lambda, args.smoothing)):
