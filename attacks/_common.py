@@ -62,3 +62,13 @@ def at_most_one(params: dict, names: tuple[str, str], default: tuple[str, float]
         params = dict(params)
         params[default[0]] = default[1]
     return params
+
+
+def trim_far_faces(vertices: np.ndarray, faces: np.ndarray, surface, limit: float) -> np.ndarray:
+    """The faces of (``vertices``, ``faces``) whose three corners lie within ``limit`` of the mesh
+    ``surface`` (libigl's exact point-to-triangle distance): an iso-surface cut back to the input
+    (what runs on beyond an open boundary goes)."""
+    import igl
+
+    d2, _, _ = igl.point_mesh_squared_distance(vertices, surface.vertices, surface.faces)
+    return faces[(d2[faces] <= limit ** 2).all(axis=1)]

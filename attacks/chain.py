@@ -5,7 +5,7 @@ from watermark.errors import ParameterError
 from watermark.mesh import Mesh
 from watermark.params import Param
 
-from .registry import apply_attack, attack, validate_attack_params
+from .registry import apply_attack, attack, get_attack, validate_attack_params
 
 
 def _split_step(step, label: str) -> tuple[str, dict]:
@@ -35,6 +35,9 @@ def _check_chain(p: dict, where: str) -> dict:
             full = validate_attack_params(name, params)
         except ParameterError as exc:
             raise ParameterError(f"{label}: {exc}") from None
+        if get_attack(name).knows != "nothing":
+            raise ParameterError(f"{label}: attack {name} knows the watermarking method and cannot be a chain "
+                                 f"step (a chain passes no method to its steps); give it its own attack entry")
         steps.append({"attack": name, **full})
     return {**p, "steps": steps}
 

@@ -23,6 +23,7 @@ from watermark.mesh import Mesh
 from watermark.mesh_arrays import clean_arrays, drop_unreferenced
 from watermark.params import Param
 
+from ._common import trim_far_faces
 from .registry import attack
 
 
@@ -241,7 +242,6 @@ def voxel_remesh(mesh: Mesh, rng, resolution, trim) -> Mesh:
     bunny) and an open one open. A slicer would refuse an open surface; this is our reading
     of "voxelise it anyway". Every vertex is new. Deterministic.
     """
-    import igl
     import pymeshlab
 
     from ._pymeshlab import to_meshset
@@ -259,6 +259,4 @@ def voxel_remesh(mesh: Mesh, rng, resolution, trim) -> Mesh:
     if len(f) == 0:
         raise MeshError(f"voxel remeshing of mesh {mesh.name} produced no faces (resolution {resolution} "
                         f"too coarse?)")
-    d2, _, _ = igl.point_mesh_squared_distance(v, mesh.vertices, mesh.faces)
-    keep = (d2[f] <= (trim * cell) ** 2).all(axis=1)
-    return _clean(v, f[keep], mesh.name, "voxel remeshing (trimmed)")
+    return _clean(v, trim_far_faces(v, f, mesh, trim * cell), mesh.name, "voxel remeshing (trimmed)")

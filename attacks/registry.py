@@ -6,6 +6,14 @@ parameters). Adding an attack means writing one function and decorating it with
 ``@attack(name, params=(Param(...), ...), doc=...)``; ``apply_attack`` validates the parameters
 against the declaration, seeds the generator and checks the result.
 
+What the attacker knows (``knows``, issue 25). An ordinary attack (``knows="nothing"``) is blind to
+the watermark. An attack declared ``knows="method"`` is the adversary who knows the published
+method: it is called ``f(mesh, rng, attacker, **params)``, ``attacker`` an :class:`AttackerView`
+holding the method object, its resolved (calibrated) parameters, keys of the attacker's own (none
+of them the owner's) and, to simulate colluding buyers, the owner's embedding of the original for
+another buyer's key. Never the owner's key, payload or record: the sweep runner builds the view
+(``bench.sweep.runner``) and passes exactly that.
+
 The registry is filled by the one loader of ``watermark.plugins``: every module of the
 ``meshmark.attacks`` entry-point group (the built-in families, declared in meshmark's
 ``pyproject.toml``, and any plugin's) is imported once, and its ``@attack`` declarations register
@@ -24,6 +32,7 @@ from typing import Callable
 
 import numpy as np
 
+from watermark.base import Method
 from watermark.errors import MeshmarkError, ParameterError
 from watermark.mesh import Mesh
 from watermark.params import Param, closest_name, validate_params
@@ -40,6 +49,43 @@ class Attack:
     random: bool
     check: Callable[[dict, str], dict] | None = None
     origin: Origin | None = None
+    knows: str = "nothing"  # "nothing" (blind to the watermark) or "method" (receives an AttackerView)
+
+
+#: What an attack may know: ``nothing`` (the classic attacks) or ``method`` (module docstring).
+KNOWS = ("nothing", "method")
+
+
+@dataclass(frozen=True)
+class AttackerView:
+    """What a ``knows="method"`` attack receives: the published method, never the owner's secrets.
+
+    method: the watermarking method object (its code is public).
+    params: the method's parameters as the owner embedded with them, the calibrated strength put
+      in (the attacker is assumed to know the published setting and to be able to measure the
+      strength; these are not secret in the Kerckhoffs sense, only the key is).
+    keys: the attacker's own keys, drawn from the attack seed, none equal to the owner's;
+      ``key`` is the first.
+    strength_param: the name of the strength parameter (the one the sweep calibrated; ``alpha``
+      when the setting was not calibrated).
+    buyer_copy: ``buyer_copy(key) -> Mesh``, the copy the owner sells to another buyer, i.e. the
+      original embedded by ``method`` with ``params`` and that buyer's key (and the payload derived
+      from it); what colluding buyers hold beside the tested copy. None when the runner cannot
+      make one (then a collusion attack refuses).
+    original_vertices: the vertex count of the original (what a collusion attack checks the
+      copies against), 0 when unknown.
+    """
+
+    method: Method
+    params: dict
+    keys: tuple[int, ...]
+    strength_param: str = "alpha"
+    buyer_copy: Callable[[int], Mesh] | None = None
+    original_vertices: int = 0
+
+    @property
+    def key(self) -> int:
+        return self.keys[0]
 
 
 ATTACKS: dict[str, Attack] = {}
@@ -51,19 +97,23 @@ def attack(
     family: str | None = None,
     random: bool = False,
     check: Callable[[dict, str], dict] | None = None,
+    knows: str = "nothing",
 ):
     """Decorator registering ``func`` as attack ``name`` (``family`` groups the plots).
 
     ``random`` marks an attack that may draw from its generator; ``check`` is the optional
-    cross-parameter check described in the module docstring.
+    cross-parameter check described in the module docstring; ``knows`` what the attacker knows
+    (:data:`KNOWS`; ``"method"``: ``func`` takes an :class:`AttackerView` after ``rng``).
     """
+    if knows not in KNOWS:
+        raise ValueError(f"attack {name}: knows={knows!r}, expected one of {', '.join(KNOWS)}")
 
     def deco(func):
         origin = current_origin(func.__module__)
         old = ATTACKS.get(name)
         if check_unique("attack", name, func, origin, old.func if old else None, old.origin if old else None):
             doc = (func.__doc__ or "").strip()
-            ATTACKS[name] = Attack(name, func, tuple(params), doc, family or name, random, check, origin)
+            ATTACKS[name] = Attack(name, func, tuple(params), doc, family or name, random, check, origin, knows)
         return func
 
     return deco
@@ -96,12 +146,21 @@ def validate_attack_params(name: str, params: dict) -> dict:
     return a.check(full, where) if a.check is not None else full
 
 
-def apply_attack(name: str, mesh: Mesh, seed: int = 0, **params) -> Mesh:
-    """Validate ``params``, run attack ``name`` with ``np.random.default_rng(seed)``, check the result."""
+def apply_attack(name: str, mesh: Mesh, seed: int = 0, attacker: AttackerView | None = None, **params) -> Mesh:
+    """Validate ``params``, run attack ``name`` with ``np.random.default_rng(seed)``, check the result.
+
+    A ``knows="method"`` attack needs ``attacker`` (what the sweep runner builds); an ordinary
+    attack never receives it."""
     a = get_attack(name)
     full = validate_attack_params(name, params)
     rng = np.random.default_rng(seed)
-    out = a.func(mesh, rng, **full)
+    if a.knows == "method":
+        if not isinstance(attacker, AttackerView):
+            raise ParameterError(f"attack {name} knows the watermarking method: it runs inside a sweep "
+                                 f"(meshmark run), which gives it the method; not on a mesh alone")
+        out = a.func(mesh, rng, attacker, **full)
+    else:
+        out = a.func(mesh, rng, **full)
     if not isinstance(out, Mesh):
         raise TypeError(f"attack {name} returned {type(out).__name__}, not Mesh")
     if not np.isfinite(out.vertices).all():

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from watermark.errors import MeshError
 from watermark.mesh import Mesh
 
 from watermark.mesh_arrays import drop_unreferenced
@@ -175,3 +176,76 @@ def remesh(mesh: Mesh, rng, target_edge, iterations, feature_degrees, max_surfac
         checksurfdist=True,
         maxsurfdist=pymeshlab.PureValue(max_surface_distance * d),
     )
+
+
+@attack(
+    "sdf_remesh",
+    params=(
+        Param("resolution", "int", 128, "grid cells along the longest bounding-box side", unit="cells",
+              low=8, high=512),
+        Param("trim", "float", 1.0, "faces with a corner farther than this from the input surface are cut (the "
+              "iso-surface beyond an open boundary)", unit="cells", low=0.0, low_open=True),
+    ),
+    family="remeshing",
+)
+def sdf_remesh(mesh: Mesh, rng, resolution, trim) -> Mesh:
+    """Signed distance field on a grid, extracted back by marching cubes (FuncEvade's refit).
+
+    Zhu et al. 2023 ("Mesh Watermark Removal Attack and Mitigation", FuncEvade) fit a signed
+    distance *function* to the watermarked mesh and isosurface it again; here the function is the
+    exact signed distance itself, sampled on a uniform grid: cell = the longest bounding-box side /
+    ``resolution``, the box padded by 2 cells. libigl (already a dependency): the exact
+    point-to-triangle distance (``igl.signed_distance``, unsigned, bounded to a band of 2 cells:
+    only the corners next to the surface need it, and the bound makes the far ones cheap), the sign
+    from the fast generalised winding number (``igl.fast_winding_number``; Barill et al. 2018,
+    robust on a mesh with holes or self-intersections, where a pseudonormal sign flips) at the band's
+    corners and at one corner of each connected region of the grid outside the band (the sign is
+    constant there: no surface crosses it); then ``igl.marching_cubes`` at 0. On the 28k-vertex
+    bunny at resolution 128 this takes ~5 s, where the winding number at every corner took 75 s. The learned network of FuncEvade
+    is left out (a network smooths further; the exact field is its best case, so this attack is the
+    milder end). Faces with a corner farther than ``trim`` cells from the input surface are cut: on
+    an open surface the winding number's sign changes across the hole, where the field is not zero.
+    Every vertex is new, the triangulation is the grid's (not the surface-following one of
+    ``remesh``), and unlike ``voxel_remesh`` (VCG's resampler, sign from the closest point's normal)
+    the sign is the winding number's. Deterministic.
+    """
+    import igl
+
+    from ._common import trim_far_faces
+
+    lo, hi = mesh.bounds
+    cell = float((hi - lo).max()) / resolution
+    lo, hi = lo - 2 * cell, hi + 2 * cell
+    n = np.maximum(np.ceil((hi - lo) / cell).astype(np.int64) + 1, 2)
+    axes = [lo[i] + cell * np.arange(n[i]) for i in range(3)]
+    gx, gy, gz = np.meshgrid(*axes, indexing="ij")  # marching_cubes wants x fastest: Fortran order
+    grid = np.column_stack([g.ravel(order="F") for g in (gx, gy, gz)])
+    s = _signed_distance_band(grid, tuple(int(x) for x in n), mesh, 2.0 * cell)
+    v, f, _ = igl.marching_cubes(s, grid, int(n[0]), int(n[1]), int(n[2]), 0.0)
+    f = trim_far_faces(np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64), mesh, trim * cell)
+    if len(f) == 0:
+        raise MeshError(f"sdf_remesh of mesh {mesh.name} produced no faces (resolution {resolution} too coarse?)")
+    v, f = drop_unreferenced(np.asarray(v, dtype=np.float64), f)
+    return Mesh(v, f, mesh.name)
+
+
+def _signed_distance_band(grid: np.ndarray, shape: tuple[int, int, int], mesh: Mesh, band: float) -> np.ndarray:
+    """Signed distance at the grid corners (x fastest), exact within ``band`` of the surface and
+    +-``band`` beyond it, signed by the winding number (> 1/2: inside, negative)."""
+    import igl
+    from scipy import ndimage
+
+    d, _, _, _ = igl.signed_distance(grid, mesh.vertices, mesh.faces, sign_type=igl.SIGNED_DISTANCE_TYPE_UNSIGNED,
+                                     lower_bound=-band, upper_bound=band)
+    d = np.where(np.isfinite(d), np.minimum(np.abs(d), band), band)  # beyond the bound libigl may leave NaN
+    near = d < band
+    inside = np.zeros(len(d), dtype=bool)
+    inside[near] = igl.fast_winding_number(mesh.vertices, mesh.faces, grid[near]) > 0.5
+    labels, count = ndimage.label((~near).reshape(shape, order="F"))
+    labels = labels.ravel(order="F")
+    if count:
+        first = ndimage.minimum(np.arange(len(d)), labels, index=np.arange(1, count + 1)).astype(np.int64)
+        region_inside = igl.fast_winding_number(mesh.vertices, mesh.faces, grid[first]) > 0.5
+        far = labels > 0
+        inside[far] = region_inside[labels[far] - 1]
+    return np.where(inside, -d, d)

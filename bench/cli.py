@@ -114,7 +114,9 @@ def cmd_attacks(args) -> int:
 
     for a in list_attacks():
         first = a.doc.splitlines()[0] if a.doc else ""
-        print(f"{a.name}  (family {a.family}{', random' if a.random else ''}; {a.origin or 'unknown origin'}): {first}")
+        knows = "knows the method" if a.knows == "method" else "blind to the watermark"
+        print(f"{a.name}  (family {a.family}{', random' if a.random else ''}; {knows}; "
+              f"{a.origin or 'unknown origin'}): {first}")
         print("\n".join(_describe(a.params)))
     return 0
 

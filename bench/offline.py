@@ -27,7 +27,7 @@ import json
 from pathlib import Path
 from typing import Callable
 
-from attacks import apply_attack
+from attacks import apply_attack, get_attack
 from watermark.base import score_bits, score_rho
 from watermark.errors import ConfigError, MeshmarkError
 from watermark.mesh import load_mesh_as_given, save_mesh
@@ -69,6 +69,11 @@ def write_attack_set(config, watermarked: dict[str, str], out: str | Path, mesh_
         raise MeshmarkError(f"--format {mesh_format!r}: use one of {', '.join(MESH_FORMATS)}")
     cfg, _, cfg_path = load_sweep_config(config)
     _, attack_points = validated_grids(cfg, cfg_path)
+    for name, _level, calib in attack_points:  # what needs the method or the watermarked original
+        if calib is not None or get_attack(name).knows != "nothing":
+            why = "is calibrated to a distortion" if calib is not None else "knows the watermarking method"
+            raise ConfigError(f"{cfg_path}: attack {name} {why}: it runs only in a sweep (meshmark run), "
+                              f"not in an offline attack set")
     unknown = [name for name in watermarked if name not in cfg.models]
     if unknown:
         raise ConfigError(f"{cfg_path}: models: {unknown[0]!r} (from --watermarked) is not one of the config's "

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from . import ranking_stats as rs
-from .league_ranking import NOTE_ONE_TRACK
+from .league_ranking import FAMILY_COLUMNS, NOTE_ONE_TRACK
 from .run_report import GEOMETRY_FAMILIES
 
 ERROR_LINE = ("error = mean BER (1 - rho for a zero-bit setting) over the geometry attacks ({families}), every "
@@ -46,7 +46,7 @@ def ranking_display(r: pd.DataFrame) -> pd.DataFrame:
     """The shown columns of one ranking block (intervals as tuples)."""
     out = pd.DataFrame({"rank": r["rank"].astype(int), "method setting": r["method setting"]})
     out["error"] = [interval(*v) for v in zip(r["error"], r["error lo"], r["error hi"])]
-    for f in GEOMETRY_FAMILIES:
+    for f in FAMILY_COLUMNS:
         if f in r and r[f].notna().any():
             out[f] = [interval(*v) for v in zip(r[f], r[f + " lo"], r[f + " hi"])]
     out["vs next"] = [_vs_next(p, n) for p, n in zip(r["p vs next"], r["n vs next"])]

@@ -21,7 +21,6 @@ trial).
 from __future__ import annotations
 
 import json
-import re
 
 import numpy as np
 import pandas as pd
@@ -31,6 +30,10 @@ from watermark.errors import MeshmarkError
 from . import ranking_stats as rs
 from . import stats
 from .run_report import GEOMETRY_FAMILIES, baseline
+
+#: Family columns of the page: the geometry families (their mean is the ranking error) and the
+#: attacks that know the method (issue 25: shown beside, not averaged into the error).
+FAMILY_COLUMNS = (*GEOMETRY_FAMILIES, "adversary")
 
 PAIR_ON = ["target", "attack", "level_label", "key_index", "trial"]
 NOTE_ONE_TRACK = "only one setting in this track: it is shown, but there is nothing to rank it against."
@@ -55,7 +58,7 @@ def track_name(blind: str, zero_bit: bool) -> str:
 
 def cells(d: pd.DataFrame) -> pd.DataFrame:
     """The cells of the prepared rows ``d`` with their error, ``key_index`` and ``target`` (0 when uncalibrated)."""
-    h1 = d[(d["hypothesis"] == stats.H1) & (d["status"] == "ok") & d["attack_family"].isin(GEOMETRY_FAMILIES)]
+    h1 = d[(d["hypothesis"] == stats.H1) & (d["status"] == "ok") & d["attack_family"].isin(FAMILY_COLUMNS)]
     if h1.empty:
         return pd.DataFrame(columns=["setting", *PAIR_ON, "attack_family", "err"])
     ber = pd.to_numeric(h1["ber"], errors="coerce")
@@ -170,8 +173,9 @@ def settings_table(d: pd.DataFrame, c: pd.DataFrame) -> tuple[pd.DataFrame, dict
                "name": s.split(" / ", 1)[1], "method setting": s.split(" / ", 1)[1], "method": first["method"],
                "track": track_name(blind, zero_bit), "score": "1 - rho" if zero_bit else "BER", "blind": blind,
                "curve": curve_key(first), "run": first["run"], "setting": s}
-        row["error"], row["error lo"], row["error hi"] = estimate(cs)
-        for f in GEOMETRY_FAMILIES:
+        geo = cs[cs["attack_family"].isin(GEOMETRY_FAMILIES)]  # the ranking error: geometry attacks only
+        row["error"], row["error lo"], row["error hi"] = estimate(geo)
+        for f in FAMILY_COLUMNS:
             cf = cs[cs["attack_family"] == f]
             if len(cf):
                 row[f], row[f + " lo"], row[f + " hi"] = estimate(cf)
@@ -179,7 +183,7 @@ def settings_table(d: pd.DataFrame, c: pd.DataFrame) -> tuple[pd.DataFrame, dict
                     "capacity": b.get("capacity", ""), "t_embed s": b.get("t_embed_s", np.nan),
                     "t_extract s": b.get("t_extract_s", np.nan), "keys": b.get("keys", np.nan)})
         rows.append(row)
-        unit[s] = cs
+        unit[s] = geo
     return pd.DataFrame(rows), unit
 
 

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import stats
+from . import damage, stats
 from bench.sweep.results import atomic_write_text, read_results, safe_name
 from .tables import markdown, setting_labels
 
@@ -282,6 +282,15 @@ def write_report(results_csv: str | Path, out_dir: str | Path, plots: bool = Tru
                  markdown(rob_md, "{:.3f}"),
                  "### Mean rho, every setting\n", markdown(rob_rho, "{:.3f}")]
 
+    eq = damage.equal_damage(d)
+    if len(eq):
+        written += write_table(eq, out_dir, "equal_damage", "{:.3g}")
+        sections += ["## Attacks at equal damage\n",
+                     "Attack entries calibrated to a target d_MRMS of the attacked mesh against the watermarked one "
+                     "(`calibrate:` on an attack): the strength each attack needed (mean over cells) and the mean BER "
+                     "(1 - rho for a zero-bit setting) per setting. d_MRMS in % of the diagonal.\n",
+                     markdown(eq, "{:.3g}")]
+
     cov = stats.p_value_coverage(raw)
     if stats.has_null(d):
         fp = stats.false_positive_table(d)
@@ -312,6 +321,7 @@ def write_report(results_csv: str | Path, out_dir: str | Path, plots: bool = Tru
         written += plot_results(h1, plot_dir, formats=("png",))
         written += plot_roc(d, plot_dir)
         written += plot_distortion_scatter(d, plot_dir)
+        written += damage.plot_ber_vs_damage(d, plot_dir)
         rel = [p.relative_to(out_dir) for p in written if p.suffix == ".png"]
         sections += ["## Plots\n", "\n".join(f"![{p.stem}]({p})" for p in rel) + "\n"]
 

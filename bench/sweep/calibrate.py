@@ -10,6 +10,10 @@ Search: a bracketing bisection on log(strength) (the distortion grows monotonica
 strength), where each step first tries the secant step of log(distortion) against log(strength)
 inside the bracket and falls back to the bisection midpoint when the secant leaves it. For the
 methods here distortion is close to proportional to strength, so it converges in 3-5 embeddings.
+
+The same search calibrates an attack (``calibrate_attack``, issue 25): any attack with a float
+strength parameter, searched until the attacked mesh is at a target distortion of the watermarked
+one, so that a config compares attacks at equal damage (``calibrate:`` on an attack entry).
 """
 from __future__ import annotations
 
@@ -19,6 +23,7 @@ from dataclasses import dataclass
 from watermark.base import Method
 from watermark.errors import MeshmarkError
 from watermark.mesh import Mesh
+from watermark.params import Param
 
 from bench.metrics import measure
 
@@ -31,35 +36,25 @@ class Calibration:
     target: float
     reached: float
     evaluations: int
-    watermarked: Mesh
-    record: dict
+    watermarked: Mesh  # the attacked mesh for an attack's calibration
+    record: dict | None
 
 
-def calibrate(method: Method, mesh: Mesh, key: int, params: dict, metric: str, target: float,
-              param: str = "alpha", tolerance: float = 0.02, max_evaluations: int = 30) -> Calibration:
-    spec = {p.name: p for p in method.params}.get(param)
-    if spec is None or spec.kind != "float":
-        raise MeshmarkError(f"calibration: method {method.name} has no float parameter {param!r}")
-    if not target > 0:
-        raise MeshmarkError(f"calibration: target {metric} must be > 0, got {target}")
-    lo_bound = spec.low if spec.low is not None and spec.low > 0 else 1e-9
-    hi_bound = spec.high if spec.high is not None else 1e3
-    if spec.high_open:
-        hi_bound *= 1 - 1e-9
-
-    def evaluate(s: float):
-        wm, rec = method.embed(mesh, key, **dict(params, **{param: s}))
-        return measure([metric], mesh, wm)[metric], wm, rec
-
-    s = min(max(float(params.get(param, spec.default) or (lo_bound * hi_bound) ** 0.5), lo_bound), hi_bound)
+def search(evaluate, start: float, bounds: tuple[float, float], target: float, tolerance: float,
+           max_evaluations: int, what: str):
+    """The strength search of the module docstring, for any ``evaluate(s) -> (distortion, result)``
+    that grows with ``s``: returns (s, distortion, result, evaluations) within ``tolerance`` of
+    ``target``, or raises a ``MeshmarkError`` naming ``what`` and the closest point."""
+    lo_bound, hi_bound = bounds
+    s = min(max(start, lo_bound), hi_bound)
     lo = hi = None  # (log s, log d) bracket ends: distortion below / above target
     best = None
     for n in range(1, max_evaluations + 1):
-        d, wm, rec = evaluate(s)
+        d, result = evaluate(s)
         if best is None or abs(math.log(max(d, 1e-300) / target)) < abs(math.log(max(best[1], 1e-300) / target)):
-            best = (s, d, wm, rec)
+            best = (s, d, result)
         if abs(d / target - 1) <= tolerance:
-            return Calibration(param, s, metric, target, d, n, wm, rec)
+            return s, d, result, n
         point = (math.log(s), math.log(max(d, 1e-300)))
         if d < target:
             lo = point
@@ -78,9 +73,58 @@ def calibrate(method: Method, mesh: Mesh, key: int, params: dict, metric: str, t
         if new_s == s:
             break
         s = new_s
-    s, d, wm, rec = best
-    raise MeshmarkError(
-        f"calibration of {method.name}.{param} did not reach {metric} = {target:g} within "
-        f"{tolerance:.0%} (closest: {param} = {s:.6g} gives {d:.6g}); the parameter range is "
-        f"[{lo_bound:g}, {hi_bound:g}]"
-    )
+    s, d, _ = best
+    raise MeshmarkError(f"calibration of {what} did not reach {target:g} within {tolerance:.0%} (closest: "
+                        f"{s:.6g} gives {d:.6g}); the parameter range is [{lo_bound:g}, {hi_bound:g}]")
+
+
+def strength_bounds(spec: Param) -> tuple[float, float]:
+    """The search range of a float parameter: its declared range (open ends just inside)."""
+    lo_bound = spec.low if spec.low is not None and spec.low > 0 else 1e-9
+    hi_bound = spec.high if spec.high is not None else 1e3
+    if spec.high_open:
+        hi_bound *= 1 - 1e-9
+    return lo_bound, hi_bound
+
+
+def calibrate(method: Method, mesh: Mesh, key: int, params: dict, metric: str, target: float,
+              param: str = "alpha", tolerance: float = 0.02, max_evaluations: int = 30) -> Calibration:
+    spec = {p.name: p for p in method.params}.get(param)
+    if spec is None or spec.kind != "float":
+        raise MeshmarkError(f"calibration: method {method.name} has no float parameter {param!r}")
+    if not target > 0:
+        raise MeshmarkError(f"calibration: target {metric} must be > 0, got {target}")
+    bounds = strength_bounds(spec)
+
+    def evaluate(s: float):
+        wm, rec = method.embed(mesh, key, **dict(params, **{param: s}))
+        return measure([metric], mesh, wm)[metric], (wm, rec)
+
+    start = float(params.get(param, spec.default) or (bounds[0] * bounds[1]) ** 0.5)
+    s, d, (wm, rec), n = search(evaluate, start, bounds, target, tolerance, max_evaluations,
+                                f"{method.name}.{param} to {metric}")
+    return Calibration(param, s, metric, target, d, n, wm, rec)
+
+
+def calibrate_attack(name: str, mesh: Mesh, seed: int, level: dict, metric: str, target: float, param: str,
+                     tolerance: float = 0.02, attacker=None, max_evaluations: int = 30) -> Calibration:
+    """The attack ``name``'s float parameter ``param`` searched until ``metric`` of the attacked mesh
+    against ``mesh`` (the watermarked one, in a sweep) is within ``tolerance`` of ``target``: the
+    attacks of a config compared at equal damage. The same search as the embedding's; the seed and
+    the other parameters stay fixed (a random attack draws the same numbers at every strength).
+    ``watermarked`` of the result is the attacked mesh, ``record`` is None."""
+    from attacks import apply_attack, get_attack
+
+    spec = {p.name: p for p in get_attack(name).params}.get(param)
+    if spec is None or spec.kind != "float":
+        raise MeshmarkError(f"calibration: attack {name} has no float parameter {param!r}")
+
+    def evaluate(s: float):
+        attacked = apply_attack(name, mesh, seed, attacker=attacker, **dict(level, **{param: s}))
+        return measure([metric], mesh, attacked)[metric], attacked
+
+    bounds = strength_bounds(spec)
+    start = float(level.get(param) or (bounds[0] * bounds[1]) ** 0.5)
+    s, d, attacked, n = search(evaluate, start, bounds, target, tolerance, max_evaluations,
+                               f"attack {name}.{param} to {metric}")
+    return Calibration(param, s, metric, target, d, n, attacked, None)

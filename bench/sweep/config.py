@@ -53,9 +53,30 @@ class MethodSpec(_Strict):
     calibrate: CalibrateSpec | None = None
 
 
+class AttackCalibrateSpec(_Strict):
+    """Equal damage (issue 25): search the attack's float parameter ``param`` until ``metric`` of
+    the attacked mesh against the watermarked one is within ``tolerance`` of ``target`` (per cell;
+    a list of targets is a grid axis). ``param`` may be left out when the attack has one float
+    parameter."""
+
+    metric: Literal["mrms", "hausdorff", "msdm2"]
+    target: Union[float, list[float]]
+    param: str | None = None
+    tolerance: float = Field(0.02, gt=0, lt=1)
+
+    @field_validator("target")
+    @classmethod
+    def _target(cls, v):
+        values = v if isinstance(v, list) else [v]
+        if not values or any(not t > 0 for t in values):
+            raise ValueError("calibration targets must be > 0 (a number or a non-empty list)")
+        return v
+
+
 class AttackSpec(_Strict):
     name: str
     levels: Union[dict[str, Any], list[dict[str, Any]]] = Field(default_factory=dict)
+    calibrate: AttackCalibrateSpec | None = None
 
 
 class NullSpec(_Strict):
@@ -272,7 +293,8 @@ def validated_grids(cfg: SweepConfig, path: Path):
     """Validate every method/attack name and grid point; returns (method_points, attack_points).
 
     method_points: list of (method name, label, full params dict, calibration dict or None).
-    attack_points: list of (attack name, full params dict).
+    attack_points: list of (attack name, full params dict, calibration dict or None): a
+    calibrated attack entry gives one point per level and target.
     """
     methods = []
     for i, spec in enumerate(cfg.methods):
@@ -302,8 +324,29 @@ def validated_grids(cfg: SweepConfig, path: Path):
             grid = expand_grid(spec.levels, atk.params)
             if not grid:
                 raise ParameterError("levels: the grid is empty")
+            calibs = _attack_calibrations(spec, atk)
             for point in grid:
-                attacks.append((spec.name, validate_attack_params(spec.name, point)))
+                full = validate_attack_params(spec.name, point)
+                attacks.extend((spec.name, full, c) for c in calibs)
         except MeshmarkError as exc:
             raise ConfigError(f"{where}: {exc}") from None
     return methods, attacks
+
+
+def _attack_calibrations(spec: AttackSpec, atk) -> list[dict | None]:
+    """The calibrations of an attack entry, one per target ([None] when it is not calibrated)."""
+    c = spec.calibrate
+    if c is None:
+        return [None]
+    floats = [p.name for p in atk.params if p.kind == "float"]
+    param = c.param
+    if param is None:
+        if len(floats) != 1:
+            raise ParameterError(f"calibrate.param: attack {spec.name} has {len(floats)} float parameters "
+                                 f"({', '.join(floats) or 'none'}); name the one to calibrate")
+        param = floats[0]
+    elif param not in floats:
+        raise ParameterError(f"calibrate.param: attack {spec.name} has no float parameter {param!r}; its float "
+                             f"parameters: {', '.join(floats) or 'none'}")
+    targets = c.target if isinstance(c.target, list) else [c.target]
+    return [{"metric": c.metric, "target": float(t), "param": param, "tolerance": c.tolerance} for t in targets]

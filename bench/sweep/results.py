@@ -22,6 +22,7 @@ COLUMNS = [
     "t_embed_s", "t_attack_s", "t_extract_s", "status", "error",
     "hypothesis", "extract_key",
     "strength", "calib_target", "calib_reached", "calib_evaluations",
+    "attack_strength", "attack_calib_target", "attack_calib_reached", "attack_calib_evaluations",
 ]
 TIMING_COLUMNS = ("t_embed_s", "t_attack_s", "t_extract_s")
 

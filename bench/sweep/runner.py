@@ -23,7 +23,7 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from attacks import apply_attack, get_attack
+from attacks import AttackerView, apply_attack, get_attack
 from watermark.base import check_record, get_method
 from watermark.errors import ConfigError, MeshmarkError
 from watermark.mesh import Mesh, load_mesh, load_mesh_with_report
@@ -69,6 +69,14 @@ class Cell:
     level: dict
     trial: int
     seed: int
+    calibrate: dict | None = None  # equal damage: metric, target, param, tolerance (bench.sweep.calibrate)
+    attacker_seed: int | None = None  # a knows="method" attack: its keys derive from this (None otherwise)
+
+    def level_columns(self) -> dict:
+        """The level as the CSV shows it: a calibrated cell's target is part of it."""
+        if self.calibrate is None:
+            return self.level
+        return dict(self.level, calibrate=f"{self.calibrate['metric']}={self.calibrate['target']:g}")
 
 
 @dataclass
@@ -119,16 +127,23 @@ def make_plan(cfg: SweepConfig, config_path: Path) -> Plan:
     return Plan(groups, cells_by_model, model_reports)
 
 
-def model_cells(cfg: SweepConfig, model: str, attack_points: list[tuple[str, dict]]) -> list[Cell]:
-    """The attack cells of ``model`` (as written in the config): attacks x levels x trials."""
+def model_cells(cfg: SweepConfig, model: str, attack_points: list[tuple]) -> list[Cell]:
+    """The attack cells of ``model`` (as written in the config): attacks x levels x trials.
+
+    ``attack_points``: (name, level) or (name, level, calibration or None)."""
     cells = []
-    for name, level in attack_points:
+    for name, level, *rest in attack_points:
+        calib = rest[0] if rest else None
         atk = get_attack(name)
         for trial in range(cfg.trials if atk.random else 1):
+            cell = Cell(name, atk.family, level, trial, 0, calib)
             # one seed per (model, attack, level, trial), shared by every method setting and key:
             # methods are compared on the same attacked realisations (common random numbers)
-            seed = derive_seed(cfg.seed, model, name, level, trial)
-            cells.append(Cell(name, atk.family, level, trial, seed))
+            seed = derive_seed(cfg.seed, model, name, cell.level_columns(), trial)
+            # a method-aware attacker's keys: the same for every level of the attack (the colluders
+            # of k = 2 are among those of k = 8)
+            attacker = derive_seed(cfg.seed, model, name, "attacker", trial) if atk.knows == "method" else None
+            cells.append(Cell(name, atk.family, level, trial, seed, calib, attacker))
     return cells
 
 
@@ -155,6 +170,8 @@ class Embedding:
     watermarked: Mesh | None = None
     record: dict | None = None
     error: str | None = None
+    params: dict | None = None  # the parameters embedded with, the calibrated strength put in
+    strength_param: str = "alpha"  # the calibrated parameter (alpha when not calibrated)
 
 
 def embed_group(group: Group, embed_metrics: list[str]) -> Embedding:
@@ -166,6 +183,7 @@ def embed_group(group: Group, embed_metrics: list[str]) -> Embedding:
         base_row.update(n_vertices=original.n_vertices, n_faces=original.n_faces)
         method = get_method(group.method)
         t0 = time.perf_counter()
+        params, strength_param = dict(group.method_params), "alpha"
         if group.calibrate:
             from .calibrate import calibrate
 
@@ -173,6 +191,7 @@ def embed_group(group: Group, embed_metrics: list[str]) -> Embedding:
             watermarked, record = c.watermarked, c.record
             base_row.update(strength=c.strength, calib_target=c.target, calib_reached=c.reached,
                             calib_evaluations=c.evaluations)
+            params[c.param], strength_param = c.strength, c.param
         else:
             watermarked, record = method.embed(original, group.key, **group.method_params)
         base_row["t_embed_s"] = time.perf_counter() - t0
@@ -184,7 +203,7 @@ def embed_group(group: Group, embed_metrics: list[str]) -> Embedding:
             base_row[f"embed_{name}"] = value
     except Exception as exc:
         return Embedding(base_row, error=f"embed: {_one_line(exc)}")
-    return Embedding(base_row, watermarked, record)
+    return Embedding(base_row, watermarked, record, params=params, strength_param=strength_param)
 
 
 def run_group(group: Group, cells: list[Cell], embed_metrics: list[str], attack_metrics: list[str],
@@ -211,15 +230,17 @@ def run_cells(group: Group, cells: list[Cell], embedding: Embedding, attack_metr
     ensure_plugins(group.plugins)  # a chunk of cells may run in a worker that did not embed
     original = _model(group.model_path)
     method = get_method(group.method)
+    buyers: dict[int, Mesh] = {}  # the other buyers' copies of this group (collusion), by key
     rows = []
     for index, cell in enumerate(cells):
         first = len(rows)
+        view = attacker_view(group, embedding, cell, method, original, buyers)
         row = dict(base_row, **_cell_columns(cell), hypothesis=H1, extract_key=group.key)
         attacked = _attack_row(row, cell, watermarked, method, record, original,
-                               lambda a: metric_lib.measure(attack_metrics, watermarked, a))
+                               lambda a: metric_lib.measure(attack_metrics, watermarked, a), view)
         rows.append(row)
         if group.null_unwatermarked:
-            rows.append(_null_unwatermarked(group, cell, base_row, method, record, original, attack_metrics))
+            rows.append(_null_unwatermarked(group, cell, base_row, method, record, original, attack_metrics, view))
         for wrong in group.wrong_keys:
             # the mesh attacked once above; attack columns copied, no attack time of its own
             h0 = dict(base_row, **_cell_columns(cell), hypothesis=H0_WRONG_KEY, extract_key=wrong)
@@ -264,15 +285,59 @@ def _unwatermarked_attack_metrics(model_path: str, attack: str, level_json: str,
     return tuple(metric_lib.measure(list(names), original, attacked).items())
 
 
-def _attack_row(row: dict, cell: Cell, target: Mesh, method, record: dict, original: Mesh, measure) -> Mesh | None:
-    """Attack ``target`` with the cell's attack and seed, extract into ``row``, then put
-    ``measure(attacked)`` in its ``attack_*`` columns; a failure is ``status=error`` naming the
-    stage. Returns the attacked mesh (None when the attack failed)."""
+N_ATTACKER_KEYS = 16  # keys in an AttackerView (collusion pools up to 16 copies)
+
+
+def attacker_keys(attacker_seed: int, owner_key: int, n: int = N_ATTACKER_KEYS) -> tuple[int, ...]:
+    """``n`` distinct attacker-side keys from the cell's attacker seed, none equal to the owner's."""
+    out, j = [], 0
+    while len(out) < n:
+        k = derive_seed("attacker-key", int(attacker_seed), j)
+        j += 1
+        if k != int(owner_key) and k not in out:
+            out.append(k)
+    return tuple(out)
+
+
+def attacker_view(group: Group, embedding: Embedding, cell: Cell, method, original: Mesh,
+                  buyers: dict) -> AttackerView | None:
+    """What a ``knows="method"`` attack of ``cell`` receives (``attacks.registry.AttackerView``):
+    the method, the parameters embedded with (calibrated strength in), attacker-side keys and the
+    other buyers' copies; None for an ordinary attack. Built from the group's setting and the
+    cell's seed; the owner's key enters only to be avoided, and neither it nor the record nor the
+    payload is in the view."""
+    if cell.attacker_seed is None:
+        return None
+    params = dict(embedding.params)
+
+    def buyer_copy(key: int) -> Mesh:  # the owner's embedding of the original for another buyer
+        if key not in buyers:
+            buyers[key] = method.embed(original, int(key), None, **params)[0]
+        return buyers[key]
+
+    return AttackerView(method, params, attacker_keys(cell.attacker_seed, group.key), embedding.strength_param,
+                        buyer_copy, original.n_vertices)
+
+
+def _attack_row(row: dict, cell: Cell, target: Mesh, method, record: dict, original: Mesh, measure,
+                view: AttackerView | None = None) -> Mesh | None:
+    """Attack ``target`` with the cell's attack and seed (calibrated to the cell's target
+    distortion of ``target`` when it asks), extract into ``row``, then put ``measure(attacked)``
+    in its ``attack_*`` columns; a failure is ``status=error`` naming the stage. Returns the
+    attacked mesh (None when the attack failed). ``view``: what a method-aware attack knows."""
     stage = "attack"
     attacked = None
     try:
         t0 = time.perf_counter()
-        attacked = apply_attack(cell.attack, target, cell.seed, **cell.level)
+        if cell.calibrate is not None:
+            from .calibrate import calibrate_attack
+
+            c = calibrate_attack(cell.attack, target, cell.seed, cell.level, attacker=view, **cell.calibrate)
+            attacked = c.watermarked
+            row.update(attack_strength=c.strength, attack_calib_target=c.target, attack_calib_reached=c.reached,
+                       attack_calib_evaluations=c.evaluations)
+        else:
+            attacked = apply_attack(cell.attack, target, cell.seed, attacker=view, **cell.level)
         row["t_attack_s"] = time.perf_counter() - t0
         row["n_vertices_attacked"] = attacked.n_vertices
         stage = "extract"
@@ -289,20 +354,24 @@ def _attack_row(row: dict, cell: Cell, target: Mesh, method, record: dict, origi
 
 
 def _null_unwatermarked(group: Group, cell: Cell, base_row: dict, method, record: dict, original,
-                        attack_metrics: list[str]) -> dict:
-    """H0 row: the cell's attack (same seed) on the unwatermarked original, extracted with the record."""
+                        attack_metrics: list[str], view: AttackerView | None = None) -> dict:
+    """H0 row: the cell's attack (same seed) on the unwatermarked original, extracted with the record
+    (a calibrated attack calibrated again, against the original)."""
     row = dict(base_row, **_cell_columns(cell), hypothesis=H0_UNWATERMARKED, extract_key=group.key)
 
-    def measure(_attacked):  # the same for every method setting and key of the model: cached
+    def measure(attacked):
         if not (attack_metrics and group.null_metrics):
             return {}
+        if view is not None or cell.calibrate is not None:  # depends on the method setting or key
+            return metric_lib.measure(attack_metrics, original, attacked)
+        # otherwise the same for every method setting and key of the model: cached
         return dict(_unwatermarked_attack_metrics(group.model_path, cell.attack, stable_json(cell.level),
                                                   cell.seed, tuple(attack_metrics)))
 
-    _attack_row(row, cell, original, method, record, original, measure)
+    _attack_row(row, cell, original, method, record, original, measure, view)
     return row
 
 
 def _cell_columns(cell: Cell) -> dict:
-    return {"attack": cell.attack, "attack_family": cell.family, "level": stable_json(cell.level),
+    return {"attack": cell.attack, "attack_family": cell.family, "level": stable_json(cell.level_columns()),
             "trial": cell.trial, "attack_seed": cell.seed}

@@ -55,8 +55,13 @@ def group_hash(parts: dict) -> str:
 
 def cell_key(group_parts_hash: str, cell) -> str:
     """SHA-256 of the group's dependencies (by their hash) and the cell's attack, level, trial, seed."""
-    return group_hash({"group": group_parts_hash, "attack": cell.attack, "family": cell.family,
-                       "level": cell.level, "trial": int(cell.trial), "seed": int(cell.seed)})
+    parts = {"group": group_parts_hash, "attack": cell.attack, "family": cell.family,
+             "level": cell.level, "trial": int(cell.trial), "seed": int(cell.seed)}
+    if getattr(cell, "calibrate", None) is not None:  # absent before issue 25: older cells keep their keys
+        parts["calibrate"] = cell.calibrate
+    if getattr(cell, "attacker_seed", None) is not None:
+        parts["attacker_seed"] = int(cell.attacker_seed)
+    return group_hash(parts)
 
 
 def rows_ok(rows: list[dict]) -> bool:
