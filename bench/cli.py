@@ -114,8 +114,8 @@ def cmd_attacks(args) -> int:
 
     for a in list_attacks():
         first = a.doc.splitlines()[0] if a.doc else ""
-        knows = "knows the method" if a.knows == "method" else "blind to the watermark"
-        print(f"{a.name}  (family {a.family}{', random' if a.random else ''}; {knows}; "
+        knows = "; the attacker knows the method" if a.knows == "method" else ""
+        print(f"{a.name}  (family {a.family}{', random' if a.random else ''}{knows}; "
               f"{a.origin or 'unknown origin'}): {first}")
         print("\n".join(_describe(a.params)))
     return 0

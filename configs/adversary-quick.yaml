@@ -30,7 +30,7 @@ attacks:
     levels: {resolution: [64, 128]}
   # equal damage: each attack's one float strength searched to the target d_MRMS (of the watermarked mesh)
   - name: noise_uniform
-    calibrate: &damage {metric: mrms, target: [0.0002, 0.0005]}
+    calibrate: {metric: mrms, target: [0.0002, 0.0005]}
   - name: smooth_laplacian
     levels: {iterations: 10}
     calibrate: {metric: mrms, target: [0.0002, 0.0005], param: lambda_}

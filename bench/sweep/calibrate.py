@@ -51,7 +51,8 @@ def search(evaluate, start: float, bounds: tuple[float, float], target: float, t
     best = None
     for n in range(1, max_evaluations + 1):
         d, result = evaluate(s)
-        if best is None or abs(math.log(max(d, 1e-300) / target)) < abs(math.log(max(best[1], 1e-300) / target)):
+        if best is None or abs(math.log(max(d, 1e-300) / target)) < abs(math.log(max(best[1], 1e-300) / target)) \
+                or not math.isfinite(best[1]):
             best = (s, d, result)
         if abs(d / target - 1) <= tolerance:
             return s, d, result, n
@@ -73,6 +74,8 @@ def search(evaluate, start: float, bounds: tuple[float, float], target: float, t
         if new_s == s:
             break
         s = new_s
+    if best is None or not math.isfinite(best[1]):
+        raise MeshmarkError(f"calibration of {what}: every strength tried failed (down to {s:.6g})")
     s, d, _ = best
     raise MeshmarkError(f"calibration of {what} did not reach {target:g} within {tolerance:.0%} (closest: "
                         f"{s:.6g} gives {d:.6g}); the parameter range is [{lo_bound:g}, {hi_bound:g}]")
@@ -120,7 +123,10 @@ def calibrate_attack(name: str, mesh: Mesh, seed: int, level: dict, metric: str,
         raise MeshmarkError(f"calibration: attack {name} has no float parameter {param!r}")
 
     def evaluate(s: float):
-        attacked = apply_attack(name, mesh, seed, attacker=attacker, **dict(level, **{param: s}))
+        try:
+            attacked = apply_attack(name, mesh, seed, attacker=attacker, **dict(level, **{param: s}))
+        except MeshmarkError:  # the attack destroyed the mesh at this strength (no face left): too strong
+            return math.inf, None
         return measure([metric], mesh, attacked)[metric], attacked
 
     bounds = strength_bounds(spec)
