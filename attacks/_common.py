@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from watermark.errors import ParameterError
+from watermark.params import Param
 
 #: Unit vectors named by the ``axis`` parameters.
 NAMED_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
@@ -72,3 +73,14 @@ def trim_far_faces(vertices: np.ndarray, faces: np.ndarray, surface, limit: floa
 
     d2, _, _ = igl.point_mesh_squared_distance(vertices, surface.vertices, surface.faces)
     return faces[(d2[faces] <= limit ** 2).all(axis=1)]
+
+
+def grid_params(resolution: int, high: int, trim: float) -> tuple[Param, Param]:
+    """The two parameters of an attack that re-extracts the surface from a grid (``voxel_remesh``,
+    ``sdf_remesh``): cells along the longest side, and the trim distance in cells."""
+    return (
+        Param("resolution", "int", resolution, "grid cells along the longest bounding-box side", unit="cells",
+              low=8, high=high),
+        Param("trim", "float", trim, "faces with a corner farther than this from the input surface are cut (the "
+              "iso-surface beyond an open boundary)", unit="cells", low=0.0, low_open=True),
+    )

@@ -23,7 +23,7 @@ from watermark.mesh import Mesh
 from watermark.mesh_arrays import clean_arrays, drop_unreferenced
 from watermark.params import Param
 
-from ._common import trim_far_faces
+from ._common import grid_params, trim_far_faces
 from .registry import attack
 
 
@@ -220,12 +220,7 @@ def rescan(mesh: Mesh, rng, points, noise, depth, trim) -> Mesh:
 
 @attack(
     "voxel_remesh",
-    params=(
-        Param("resolution", "int", 256, "voxels along the longest bounding-box side", unit="cells",
-              low=8, high=1024),
-        Param("trim", "float", 0.5, "faces with a corner farther than this from the input surface are cut "
-              "(the iso-surface beyond an open boundary)", unit="cells", low=0.0, low_open=True),
-    ),
+    params=grid_params(256, 1024, 0.5),
     family="distribution",
 )
 def voxel_remesh(mesh: Mesh, rng, resolution, trim) -> Mesh:

@@ -9,7 +9,7 @@ from watermark.mesh import Mesh
 from watermark.mesh_arrays import drop_unreferenced
 from watermark.params import Param
 
-from ._common import at_most_one
+from ._common import at_most_one, grid_params
 from .lindstrom_turk import CGAL_WEIGHTS, collapse_to_edge_count
 from ._pymeshlab import run_filter
 from .registry import attack
@@ -180,12 +180,7 @@ def remesh(mesh: Mesh, rng, target_edge, iterations, feature_degrees, max_surfac
 
 @attack(
     "sdf_remesh",
-    params=(
-        Param("resolution", "int", 128, "grid cells along the longest bounding-box side", unit="cells",
-              low=8, high=512),
-        Param("trim", "float", 1.0, "faces with a corner farther than this from the input surface are cut (the "
-              "iso-surface beyond an open boundary)", unit="cells", low=0.0, low_open=True),
-    ),
+    params=grid_params(128, 512, 1.0),
     family="remeshing",
 )
 def sdf_remesh(mesh: Mesh, rng, resolution, trim) -> Mesh:
