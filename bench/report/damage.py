@@ -7,7 +7,7 @@ table of those cells: rows = attack family, attack and target, one column per me
 (mean BER over keys and trials, ``1 - rho`` for a zero-bit setting), beside the strength each
 attack needed. ``plot_ber_vs_damage`` draws every H1 row with a measured ``attack_mrms``, calibrated
 or not: BER (or 1 - rho) against d_MRMS of the attacked mesh (vs the watermarked one), one panel
-per family, one line per setting. Reads prepared rows (``bench.report.run_report.prepare``) only.
+per family, one line per setting and attack (the marker names the attack). Reads prepared rows (``bench.report.run_report.prepare``) only.
 """
 from __future__ import annotations
 
@@ -55,7 +55,7 @@ def equal_damage(d: pd.DataFrame) -> pd.DataFrame:
 def plot_ber_vs_damage(d: pd.DataFrame, out_dir: Path, formats=("png",)) -> list[Path]:
     """BER (1 - rho for zero-bit) against the attack's d_MRMS, one panel per family with a measured
     attack distortion, one line per setting (means per attack level, sorted by distortion)."""
-    from matplotlib.ticker import NullFormatter
+    from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
 
     from .plots import pyplot, save_figure
 
@@ -74,14 +74,20 @@ def plot_ber_vs_damage(d: pd.DataFrame, out_dir: Path, formats=("png",)) -> list
     settings = list(dict.fromkeys(h1["setting"]))
     for ax, fam in zip(axes.flat, families):
         gf = h1[h1["attack_family"] == fam]
+        markers = dict(zip(dict.fromkeys(gf["attack"]), "osD^vP*X"))
         for i, s in enumerate(settings):
-            g = gf[gf["setting"] == s]
-            if g.empty:
-                continue
-            pts = g.groupby(["attack", "level"], sort=False)[["x", "err"]].mean().sort_values("x")
-            ax.plot(pts["x"], pts["err"], "o-", ms=3, lw=1, color=colours[i % len(colours)], label=s)
+            for attack, g in gf[gf["setting"] == s].groupby("attack", sort=False):
+                pts = g.groupby("level", sort=False)[["x", "err"]].mean().sort_values("x")
+                ax.plot(pts["x"], pts["err"], "-", marker=markers.get(attack, "o"), ms=3.5, lw=1,
+                        color=colours[i % len(colours)], label=s)
+        for attack, mk in markers.items():  # one line per setting and attack; the marker names the attack
+            ax.plot([], [], mk, color="0.3", ms=3.5, ls="none", label=attack)
         ax.set_xscale("log")
+        ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
         ax.xaxis.set_minor_formatter(NullFormatter())  # one shared axis: families compared at equal damage
+        ax.legend([h for h, lb in zip(*ax.get_legend_handles_labels()) if lb in markers],
+                  [lb for lb in ax.get_legend_handles_labels()[1] if lb in markers], fontsize=6, loc="upper left")
         ax.set_title(fam, fontsize=9)
         ax.set_xlabel("attack d_MRMS (% of diagonal)", fontsize=8)
         ax.axhline(0.5, color="0.6", lw=0.8, ls="--")
@@ -90,10 +96,10 @@ def plot_ber_vs_damage(d: pd.DataFrame, out_dir: Path, formats=("png",)) -> list
         ax.set_visible(False)
     axes[0, 0].set_ylabel("BER (1 - ρ zero-bit)")
     axes[0, 0].set_ylim(-0.03, 1.03)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    for ax in axes.flat[1:len(families)]:
+    handles, labels = [], []
+    for ax in axes.flat[:len(families)]:
         for h, lb in zip(*ax.get_legend_handles_labels()):
-            if lb not in labels:
+            if lb in settings and lb not in labels:
                 handles.append(h)
                 labels.append(lb)
     fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=min(4, len(labels)))
