@@ -221,6 +221,21 @@ def test_a_calibrated_attack_lands_within_2_percent_of_its_target(tmp_path):
     ratio = noise["attack_strength"].iloc[1] / noise["attack_strength"].iloc[0]
     assert ratio == pytest.approx(targets[1] / targets[0], rel=0.05)
     assert [json.loads(lv)["calibrate"] for lv in noise["level"]] == ["mrms=0.0003", "mrms=0.001"]
+    # the report's equal-damage table: one row per calibrated attack and target, the cells' BER
+    import pandas as pd
+
+    table = pd.read_csv(tmp_path / "run" / "equal_damage.csv")
+    assert list(table["attack"]) == ["estimate_remove", "noise_uniform", "noise_uniform", "smooth_laplacian"]
+    by = {(a, round(t, 6)): b for a, t, b in zip(df["attack"], 100 * df["attack_calib_target"], df["ber"])}
+    col = [c for c in table.columns if c.endswith("cho2007_mean")][0]
+    for a, t, b in zip(table["attack"], table["target d_MRMS %"], table[col]):
+        assert b == pytest.approx(by[(a, round(t, 6))])
+    # and an offline attack set refuses what needs the watermarked mesh at every step
+    from bench.offline import write_attack_set
+    from watermark.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="calibrated to a distortion"):
+        write_attack_set(config, {"pymeshlab:bunny": "unused.ply"}, tmp_path / "set")
 
 
 def test_attack_calibration_names_a_float_parameter(tmp_path):
