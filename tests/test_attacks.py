@@ -103,8 +103,10 @@ def test_every_attack_is_registered_with_its_family_and_documented():
             assert p.doc, f"{name}.{p.name} has no doc"
 
 
-RANDOM = sorted(a.name for a in list_attacks() if a.random and a.name != "chain")
-DETERMINISTIC = sorted(a.name for a in list_attacks() if not a.random)
+# the attacks that know the method need the sweep's AttackerView: tests/test_adversary.py
+BLIND = [a for a in list_attacks() if a.knows == "nothing"]
+RANDOM = sorted(a.name for a in BLIND if a.random and a.name != "chain")
+DETERMINISTIC = sorted(a.name for a in BLIND if not a.random)
 
 
 @pytest.mark.parametrize("name", RANDOM)
@@ -127,7 +129,7 @@ def test_deterministic_attack_ignores_the_seed(ico, name):
 
 def test_every_attack_runs_with_its_defaults_and_leaves_the_input_alone(noisy_ico):
     before = noisy_ico.vertices.copy()
-    for a in list_attacks():
+    for a in BLIND:
         out = apply_attack(a.name, noisy_ico, seed=1)
         assert out.name == noisy_ico.name
     assert np.array_equal(noisy_ico.vertices, before)

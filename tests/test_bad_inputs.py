@@ -316,7 +316,7 @@ def _all_finite(d: dict) -> bool:
     return all(math.isfinite(v) for v in d.values() if isinstance(v, float))
 
 
-@pytest.mark.parametrize("attack", [a.name for a in list_attacks()])
+@pytest.mark.parametrize("attack", [a.name for a in list_attacks() if a.knows == "nothing"])
 def test_attack_handles_awkward_meshes(attack):
     refused = set()
     for name, mesh in AWKWARD.items():
