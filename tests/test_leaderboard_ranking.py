@@ -232,8 +232,11 @@ def test_tables_without_javascript(board, tmp_path):
         attr = "" if sandbox is None else f'sandbox="{sandbox}" '
         frame.write_text(f'<!DOCTYPE html><html><body style="margin:0"><iframe {attr}'
                          f'src="{board.as_uri()}" style="border:0;width:1280px;height:1600px"></iframe></body></html>')
+        # virtual time: the screenshot waits until the page and its images have loaded, however
+        # busy the machine is (a real-time screenshot could catch one of the two half-drawn)
         res = chromium(frame.as_uri(), tmp_path / f"p-{name}", "--window-size=1280,1600", "--hide-scrollbars",
-                       "--allow-file-access-from-files", f"--screenshot={shot}")
+                       "--allow-file-access-from-files", "--virtual-time-budget=10000",
+                       "--run-all-compositor-stages-before-draw", f"--screenshot={shot}")
         blocked = [m for m in console(res.stderr) if "Blocked script execution" in m]
         assert res.returncode == 0 and console(res.stderr) == blocked and bool(blocked) == (name == "nojs")
         shots.append(matplotlib.image.imread(shot))

@@ -119,6 +119,18 @@ def _sha(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _params(text: str) -> dict:
+    """``K=V,...`` of a recipe step: ints, floats, else strings."""
+    def value(x: str):
+        for kind in (int, float):
+            try:
+                return kind(x)
+            except ValueError:
+                pass
+        return x
+    return {k: value(x) for k, x in (p.split("=") for p in text.split(","))}
+
+
 def _rebuild(row, tmp: Path):
     """The pair's two files: from ../shared, or rebuilt with meshmark as the reference's script did
     (``meshmark embed --no-check`` / ``meshmark attack`` on OFF files written with %.17g)."""
@@ -133,13 +145,12 @@ def _rebuild(row, tmp: Path):
         return orig, SHARED / row["other"]
     o = save_mesh(load_mesh(orig), tmp / "original.off")
     steps = row["recipe"].split("|")
-    _, meth, key = steps[0].split(":")
-    wm, _ = get_method(meth).embed(load_mesh(o), int(key))
+    _, meth, key, *embed_params = steps[0].split(":")
+    wm, _ = get_method(meth).embed(load_mesh(o), int(key), **(_params(embed_params[0]) if embed_params else {}))
     out = save_mesh(wm, tmp / "other.off")
     for step in steps[1:]:
         _, name, seed, params = step.split(":")
-        kw = {k: float(x) if "." in x else int(x) for k, x in (p.split("=") for p in params.split(","))}
-        out = save_mesh(apply_attack(name, load_mesh(out), int(seed), **kw), tmp / "other.off")
+        out = save_mesh(apply_attack(name, load_mesh(out), int(seed), **_params(params)), tmp / "other.off")
     return o, out
 
 
