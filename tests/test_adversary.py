@@ -179,7 +179,12 @@ def test_a_method_aware_attack_never_sees_the_owners_key_record_or_payload(tmp_p
               "keys": keys, "attacks": [{"name": "_record_view", "levels": {"path": str(log)}}],
               "metrics": ["mrms"], "attack_metrics": [], "plots": False,
               "null_runs": {"unwatermarked": True, "wrong_keys": 1}}
-    df = bench.run_sweep(config, out=tmp_path / "run", jobs=1)
+    from attacks.registry import ATTACKS
+
+    try:
+        df = bench.run_sweep(config, out=tmp_path / "run", jobs=1)
+    finally:  # the plugin registered its attack in this process: later tests list the registry
+        ATTACKS.pop("_record_view", None)
     assert (df["status"] == "ok").all(), df["error"].dropna().tolist()
     seen = [json.loads(line) for line in log.read_text().splitlines()]
     assert len(seen) == 2 * len(keys)  # the h1 and h0_unwatermarked attack of each key
