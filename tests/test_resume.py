@@ -126,7 +126,9 @@ def test_every_cell_is_stored_and_a_finished_run_is_skipped(tmp_path, monkeypatc
     _, again = _execute(_cfg(tmp_path), out)
     assert spy.calls == [] and embeds == []  # every group stored: no task, no embedding
     assert _csv(again) == reference[1]
-    assert execute.last_stats == {"reused_cells": N_CELLS, "run_cells": 0, "embeddings": 0}
+    stats = dict(execute.last_stats)
+    assert isinstance(stats.pop("execution"), dict)  # what ran (issue 24), for the manifest
+    assert stats == {"reused_cells": N_CELLS, "run_cells": 0, "embeddings": 0}
 
 
 def test_changed_attack_level_reruns_only_that_level(tmp_path, monkeypatch, reference):
