@@ -5,14 +5,15 @@
 #                draws the robustness-distortion trade-off per method and ranks by the area under it;
 #   Perceptual - strength calibrated to MSDM2 = 0.15.
 # A label is `method@target`, except at 0.02 % where it stays `method-geometric`, the label of the one-target run of
-# issue 17: its 2760 cells in results/leaderboard/cells are then reused (a cell's store key holds the label). The
+# issue 17, so its rows can be compared with that run's. The
 # page joins the targets of one method into a curve by the labels' common start (`beat`, `cho-mean`, ...).
 # 64-bit payload, 5 keys (= trials with random payloads and keys), the benchmark's attack levels (as
 # configs/wang2010.yaml). Methods: the seed paper's average_normal as written (faithful, configs/paper-beat.yaml) and
 # the setting that beats it (beat, same file; alpha is calibrated here), Cho 2007 mean and variance, Ohbuchi 2002
 # spectral, Wang 2011 moments (defaults of `meshmark methods`, alpha calibrated).
-# 6 methods x 5 targets x 2 models x 5 keys = 300 embeddings, 6900 cells; from the one-target run's cell store
-# 180 embeddings and 4140 cells are new: about 1.5 hours on 2 cores (the 2760 cells took 43 min):
+# 6 methods x 5 targets x 2 models x 5 keys = 300 embeddings, 6900 cells. No attack metrics: a blind attack's
+# distortion does not depend on the method being ranked, and measuring it against every watermarked mesh was 43 % of
+# the run (issue 27's profile); configs/wang2010.yaml and configs/adversary.yaml measure it. About 2 hours on one core:
 #   meshmark run configs/leaderboard.yaml && meshmark leaderboard results/leaderboard --out results/leaderboard/board
 name: leaderboard
 output: results/leaderboard
@@ -160,4 +161,4 @@ attacks:
   - name: simplify
     levels: {edges_removed: [0.1, 0.3, 0.5, 0.7, 0.9]}
 metrics: [mrms, hausdorff, msdm2]
-attack_metrics: [mrms]
+attack_metrics: []

@@ -145,7 +145,8 @@ class Wang2011(Method):
               "cell moves); passes = re-embedding passes only", choices=("constrained", "passes")),
         Param("newton_steps", "int", 8, "chord-Newton steps per pass (solver: newton)", low=1, high=100),
         Param("bisection_steps", "int", 30, "bisection steps per pass (solver: bisect)", low=1, high=200),
-        Param("max_passes", "int", 10, "most embedding passes (R6 compensation)", low=1, high=1000),
+        Param("max_passes", "int", 30, "most embedding passes (R6 compensation); a converged embedding "
+              "stops earlier, so only embeddings that need more passes change with it", low=1, high=1000),
         Param("threshold", "float", 0.5, "detected when rho > threshold (rho = 1 - 2 BER)", low=-1, high=1),
     )
 
