@@ -136,7 +136,7 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return np.divide(x, n, out=np.zeros_like(x), where=n > 0)
 
 
-def _estimate_average_normal(mesh: Mesh, attacker: AttackerView, gain: float) -> Mesh:
+def _estimate_average_normal(mesh: Mesh, attacker: AttackerView, gain: float, rng=None) -> Mesh:
     """Every vertex that may carry the mark (key-free) moved towards its neighbours' mean."""
     from watermark.topology import local_area
 
@@ -153,7 +153,7 @@ def _estimate_average_normal(mesh: Mesh, attacker: AttackerView, gain: float) ->
     return mesh.with_vertices(v)
 
 
-def _estimate_cho(mesh: Mesh, attacker: AttackerView, gain: float, passes: int = 3) -> Mesh:
+def _estimate_cho(mesh: Mesh, attacker: AttackerView, gain: float, rng=None, passes: int = 3) -> Mesh:
     """Per bin, the histogram mapping that brings the moment back to its unmarked value; repeated
     ``passes`` times (as the embedder's passes), since moving the norms moves the centroid."""
     from watermark.cho2007 import norm_bins
@@ -176,12 +176,29 @@ def _estimate_cho(mesh: Mesh, attacker: AttackerView, gain: float, passes: int =
     return mesh
 
 
+def _estimate_wang2011(mesh: Mesh, attacker: AttackerView, gain: float, rng) -> Mesh:
+    """Every candidate cell's moment moved by +-gain Delta / 2 on a random half of the cells: half a
+    quantisation step takes a moment from the lattice of bit b to the lattice of 1 - b whatever the
+    key's dither, so the bits of the shifted half flip (BER about 1/2), with the method's own
+    pose-holding deformation, so the extractor finds the same frame and cells."""
+    from watermark.cylinder_cells import cell_moments
+
+    method = attacker.method
+    p = method.validate(attacker.params)
+    frame, u, cells = method.analyse(mesh.vertices, mesh.faces, p)
+    candidates = np.flatnonzero(method.face_counts(cells, u, mesh.faces) >= p["min_faces"])
+    m = cell_moments(u, mesh.faces, cells, frame.sign)[candidates]
+    shift = np.where(rng.random(len(candidates)) < 0.5, gain * p["alpha"] / 2.0, 0.0)
+    new_u, _ = method.deform(u, mesh.faces, cells, frame, candidates, m + shift, p)
+    return mesh.with_vertices(frame.to_world(new_u))
+
+
 def _vertex_normals(mesh: Mesh) -> np.ndarray:
     """Area-weighted vertex normals (the sum of the incident faces' cross products), unit."""
     return _unit(mesh.vertex_face_incidence @ mesh.face_cross)
 
 
-def _estimate_generic(mesh: Mesh, attacker: AttackerView, gain: float) -> Mesh:
+def _estimate_generic(mesh: Mesh, attacker: AttackerView, gain: float, rng=None) -> Mesh:
     """No structure to exploit: the high-pass residual along the vertex normals, on every vertex."""
     idx = np.arange(mesh.n_vertices)
     return _remove_along(mesh, idx, _vertex_normals(mesh), gain)
@@ -192,6 +209,8 @@ ESTIMATORS = {
     "average_normal": (_estimate_average_normal, "the key-free selection rule (2-ring areas) and that marks are isolated vertex moves"),
     "cho2007_mean": (_estimate_cho, "norm bins and histogram mapping, centre guessed as the copy's centroid"),
     "cho2007_variance": (_estimate_cho, "norm bins and histogram mapping, centre guessed as the copy's centroid"),
+    "wang2011_moments": (_estimate_wang2011, "the key-free cell grid of the canonical pose and the step Delta "
+                         "(the published strength), not which cells carry bits nor the dithers"),
 }
 
 
@@ -224,12 +243,22 @@ def estimate_remove(mesh: Mesh, rng, attacker: AttackerView, gain) -> Mesh:
       every bin the attacker finds the exponent k of the method's own histogram mapping that brings
       the bin's moment back to its unmarked value (1/2, 1/3; bisection on log k) and applies it
       (``gain`` as the power k^gain), which undoes each bin's shift whatever bit it carried.
-    - any other method (``ohbuchi2002_spectral``, ``wang2011_moments``, plugins): no
-      structure-specific estimate is implemented; the attacker removes the generic one, the
-      umbrella residual along the area-weighted vertex normals on every vertex (a denoiser,
+    - ``wang2011_moments``: the canonical pose and the cylindrical cells are key-free (Wang et al.
+      2011, R2-R3), and the quantisation step Delta is the published strength ``alpha``; the key
+      picks which candidate cells carry bits and dithers their lattices, but half a step moves a
+      moment from the lattice of one bit value to the other's whatever the dither. The attacker
+      therefore moves the volume moment of a random half of all candidate cells (>= ``min_faces``
+      faces) by ``gain`` x Delta / 2 with the method's own deformation (the pose held, so the
+      owner's extractor finds the same cells), flipping about half of the bits: not an estimate
+      of the mark but the method's quantisation used against it (``gain`` 1: a full flip of the
+      shifted half; 0.5: those moments on the decision boundary).
+    - any other method (``ohbuchi2002_spectral``, plugins): no structure-specific estimate is
+      implemented (Ohbuchi's mark is a key-spread perturbation of the low spectral coefficients,
+      which without the key cannot be told from the shape); the attacker removes the generic one,
+      the umbrella residual along the area-weighted vertex normals on every vertex (a denoiser,
       Voloshynovskiy et al. 2001), which these low-frequency marks are built to pass.
 
-    Deterministic.
+    Deterministic for a given attack seed (``wang2011_moments`` draws its half from ``rng``).
     """
     estimator = ESTIMATORS.get(attacker.method.name, (_estimate_generic, ""))[0]
-    return estimator(mesh, attacker, gain)
+    return estimator(mesh, attacker, gain, rng)

@@ -5,7 +5,7 @@
     .venv/bin/python benchmarks/bench_wang2011_readings.py [--models PATH,PATH] [--no-embed] [--all-readings]
 
 For every reading (the method's defaults with the parameters named changed) and every model, the
-method's own functions (``Wang2011._analyse``, ``select``'s candidate rule, ``cell_moments``) give
+method's own functions (``Wang2011.analyse``, ``select``'s candidate rule, ``cell_moments``) give
 the moments of the candidate cells (at least ``min_faces`` faces: every cell a key can give a bit)
 on the model and on each attacked model, in the cells of the same ids, each model normalised on
 its own as extraction does. Printed: the RMS change in units of the step Delta = ``alpha`` = 1e-4
@@ -79,7 +79,7 @@ LATER = ("extent (before)", "moments 2.5 sd", "moments, axis minor", "moments, g
 
 def candidate_moments(method, mesh, p, ids=None):
     """(frame, cell ids, moments of those cells); ids None: every candidate cell of this mesh."""
-    frame, u, cells = method._analyse(mesh.vertices, mesh.faces, p)
+    frame, u, cells = method.analyse(mesh.vertices, mesh.faces, p)
     if ids is None:
         ids = np.flatnonzero(method.face_counts(cells, u, mesh.faces) >= p["min_faces"])
     return frame, ids, cell_moments(u, mesh.faces, cells, frame.sign)[ids]

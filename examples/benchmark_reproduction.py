@@ -5,7 +5,9 @@
     meshmark run configs/leaderboard.yaml         # -> results/leaderboard
     meshmark run configs/wang2010-venus-lambda.yaml --jobs 1   # -> results/wang2010-venus-lambda
     meshmark run configs/wang2010-venus-100k.yaml --jobs 1     # -> results/wang2010-venus-100k/run
+    meshmark run configs/wang2010-venus-steps.yaml --jobs 1    # -> results/wang2010-venus-steps
     python examples/benchmark_reproduction.py [--venus DIR] [--bins DIR] [--five DIR] [--smoothing DIR] [--venus100k DIR]
+        [--steps DIR]
 
 Prints Markdown: (1) both published Venus rows of the Wang et al. 2010 benchmark beside ours,
 cell by cell, with the difference; (2) Cho's BER against the vertices per bin; (3) the
@@ -190,6 +192,87 @@ def smoothing_lambda(run: Path) -> str:
     return "\n".join(out)
 
 
+#: the attack parameter that holds each tool definition: (attack, parameter) -> (ours before, the tool's)
+VARIANTS = {("subdivide_sqrt3", "relax"): ("simultaneous", "in_place"), ("subdivide_loop", "rule"): ("loop", "cgal3"),
+            ("smooth_laplacian", "lambda_"): (0.03, 0.1)}
+
+
+def _variant(attack: str, level: str):
+    """The value of the tool-definition parameter of this attack level (None for the other attacks)."""
+    for (a, name), _ in VARIANTS.items():
+        if a == attack:
+            return json.loads(level).get(name)
+    return None
+
+
+def row_means(d: pd.DataFrame, labels: dict, tool: dict) -> dict:
+    """Mean |ours − page| per published row of ``d``: ``labels`` maps a row (e.g. ``("Cho I", "perceptual")``)
+    to its method label; ``tool`` maps an attack to the variant read for it (``VARIANTS``), so the same run
+    can be read under the earlier rules and under the tool's. Also every cell's BER, for the per-cell check."""
+    d = d.assign(variant=[_variant(a, lv) for a, lv in zip(d.attack, d.level)])
+    keep = [tool.get(a, v) == v for a, v in zip(d.attack, d.variant)]
+    ber = d[keep].groupby(["method_label", "attack", "x"], dropna=False).ber.mean()
+    out = {}
+    for (row, proto), label in labels.items():
+        col = {("cho", "perceptual"): 0, ("wang", "perceptual"): 1, ("cho", "geometric"): 2,
+               ("wang", "geometric"): 3}[("wang" if row == "Wang" else "cho", proto)]
+        cells = {}
+        for (attack, x), pub in PUBLISHED.items():
+            sub = ber.loc[label] if label in ber.index.get_level_values(0) else None
+            if sub is None:
+                break
+            sub = sub[sub.index.get_level_values(0) == attack]
+            if x is not None:
+                sub = sub[sub.index.get_level_values(1) == x]
+            if len(sub) == 1:
+                cells[(attack, x)] = (float(sub.iloc[0]), pub[col])
+        if len(cells) == len(PUBLISHED):
+            out[(row, proto)] = (sum(abs(o - p) for o, p in cells.values()) / len(cells), cells)
+    return out
+
+
+def steps(run: Path, tool_run: Path, dense_run: Path) -> str:
+    """Issue 22, item 5: the mean |ours − page| of each published row after each of the tool's definitions,
+    in the order they were adopted: our subdivision rules and MSDM2 (``run``, read with the earlier rules),
+    the tool's Loop and √3 (``run``, read with the tool's rules), MSDM for the Perceptual calibration
+    (``tool_run``), the benchmark's density (``dense_run``, the 100.8 k Venus), and on that Venus the
+    smoothing λ of the tool's dialog (0.03) instead of 0.1."""
+    rows = [(r, proto) for proto in ("perceptual", "geometric") for r in ("Cho I", "Cho II", "Wang")]
+    prefix = {"Cho I": "cho-I", "Cho II": "cho-II", "Wang": "wang2011"}
+
+    def labels(msdm2: bool) -> dict:
+        return {(r, proto): f"{prefix[r]}-{proto}" + ("-msdm2" if msdm2 and proto == "perceptual" else "")
+                for r, proto in rows}
+
+    before = {"subdivide_sqrt3": "simultaneous", "subdivide_loop": "loop", "smooth_laplacian": 0.1}
+    tools = {"subdivide_sqrt3": "in_place", "subdivide_loop": "cgal3", "smooth_laplacian": 0.1}
+    columns = []
+    if (run / "results.csv").is_file():
+        d = _rows(run)
+        columns += [("our Loop/√3, MSDM2", row_means(d, labels(True), before)),
+                    ("+ the tool's Loop/√3", row_means(d, labels(True), tools))]
+    if (tool_run / "results.csv").is_file():
+        columns.append(("+ MSDM (Perceptual)", row_means(_rows(tool_run), labels(False), tools)))
+    if (dense_run / "results.csv").is_file():
+        d = _rows(dense_run)
+        columns += [("+ the 100.8 k Venus", row_means(d, labels(False), tools)),
+                    ("(100.8 k, λ = 0.03)", row_means(d, labels(False), {**tools, "smooth_laplacian": 0.03}))]
+    out = ["| row | " + " | ".join(name for name, _ in columns) + " |", "| --- |" + " ---: |" * len(columns)]
+    for r, proto in rows:
+        vals = [f"{c[(r, proto)][0]:.3f}" if (r, proto) in c else "–" for _, c in columns]
+        out.append(f"| {r}, {proto.capitalize()} | " + " | ".join(vals) + " |")
+    # issue 23's per-cell check: Wang's smoothing and subdivision cells within 0.10 of the page
+    out.append("\nWang's smoothing and subdivision cells more than 0.10 from the page:\n")
+    for name, c in columns:
+        far = []
+        for proto in ("perceptual", "geometric"):
+            for (attack, x), (o, p) in c.get(("Wang", proto), (0, {}))[1].items():
+                if attack.startswith(("smooth", "subdivide")) and abs(o - p) > 0.10:
+                    far.append(f"{proto[0].upper()} {_label(attack, x)} {o:.3f} vs {p:.2f}")
+        out.append(f"- {name}: " + ("; ".join(far) if far else "none"))
+    return "\n".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--venus", default="results/wang2010-venus")
@@ -197,7 +280,12 @@ def main() -> None:
     ap.add_argument("--five", default="results/leaderboard")
     ap.add_argument("--smoothing", default="results/wang2010-venus-lambda")
     ap.add_argument("--venus100k", default="results/wang2010-venus-100k/run")
+    ap.add_argument("--steps", default="results/wang2010-venus-steps")
     args = ap.parse_args()
+    if (Path(args.steps) / "results.csv").is_file():
+        print(f"## What each tool definition is worth ({args.steps}, {args.venus}, {args.venus100k})\n")
+        print(steps(Path(args.steps), Path(args.venus), Path(args.venus100k)))
+        print()
     for title, fn, path in (("Published rows beside ours", side_by_side, args.venus),
                             ("Published rows beside ours, the 100.8 k Venus (λ = 0.1)", side_by_side, args.venus100k),
                             ("Smoothing λ, the 100.8 k Venus", smoothing_lambda, args.venus100k),

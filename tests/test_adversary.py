@@ -268,3 +268,21 @@ def test_sdf_remesh_of_a_sphere_stays_within_the_grid_resolution(resolution):
     edges = {tuple(sorted(e)) for f in out.faces for e in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0]))}
     assert out.n_vertices - len(edges) + out.n_faces == 2
     assert not np.isin(out.vertices, sphere.vertices).all()  # every vertex is new
+
+
+def test_estimate_remove_flips_about_half_of_wang2011_bits_without_the_key(bunny):
+    """Half a quantisation step moves a cell moment from one bit's lattice to the other's whatever
+    the dither: the attacker shifts a random half of all candidate cells, so about half of the
+    owner's bits flip (a binomial(64, 1/2) count: 0.25-0.75 holds with probability > 0.99994)."""
+    method = get_method("wang2011_moments")
+    p = method.validate({"n_bits": 64, "alpha": 2e-4})
+    watermarked, record = method.embed(bunny, 11, **p)
+    assert method.extract(watermarked, record).ber == 0
+    view = AttackerView(method, p, (9,), "alpha")
+    out = apply_attack("estimate_remove", watermarked, 3, attacker=view)
+    ber = method.extract(out, record).ber
+    assert 0.25 <= ber <= 0.75
+    # a quarter of it moves a moment by Delta / 8, which with the embedding's zone (0.1 Delta) stays
+    # inside the decision radius Delta / 4: every bit holds
+    quarter = apply_attack("estimate_remove", watermarked, 3, attacker=view, gain=0.25)
+    assert method.extract(quarter, record).ber == 0

@@ -110,7 +110,7 @@ def test_embedded_moments_sit_in_their_scs_zone(marked, method):
     step = p["alpha"]
     frame = volume_moments.normalise(wm.vertices, wm.faces, p["axis"])
     u = frame.to_frame(wm.vertices)
-    cells = method._analyse(wm.vertices, wm.faces, p)[2]
+    cells = method.analyse(wm.vertices, wm.faces, p)[2]
     m = cylinder_cells.cell_moments(u, wm.faces, cells, frame.sign)[rec["cells"]]
     assert method.dithers(3, 64, step).shape == (64,)
     d = method.effective_dithers(3, p, rec["offsets"])
@@ -121,7 +121,7 @@ def test_embedded_moments_sit_in_their_scs_zone(marked, method):
     # and the unmarked cow is not: its moments are spread over the whole cell
     f0 = volume_moments.normalise(mesh.vertices, mesh.faces, p["axis"])
     u0 = f0.to_frame(mesh.vertices)
-    c0 = method._analyse(mesh.vertices, mesh.faces, p)[2]
+    c0 = method.analyse(mesh.vertices, mesh.faces, p)[2]
     r0 = (cylinder_cells.cell_moments(u0, mesh.faces, c0, f0.sign)[rec["cells"]] - d - b * step / 2) / step
     assert np.mean(np.abs(r0 - np.round(r0)) > 0.2) > 0.3
 
@@ -220,7 +220,7 @@ def test_local_jacobian_equals_full_finite_differences(method, cow):
     """The Jacobian that evaluates only the faces each cell moves equals forward differences of
     the full moment evaluation (every face, assignment recomputed)."""
     p = method.validate({})
-    frame, u, cells = method._analyse(cow.vertices, cow.faces, p)
+    frame, u, cells = method.analyse(cow.vertices, cow.faces, p)
     chosen = method.select(cells, u, cow.faces, 1, p, "cow")
     moved = np.unique(cells.vertex_cell)
     for hold_zz in (False, True):  # True: z_range moments also holds the axial second moment
@@ -327,7 +327,7 @@ def test_a_pulled_in_tip_moves_the_extent_slices_not_the_moment_slices(method):
     spiked[top, 2] += 0.3
     for z_range, moves in (("extent", True), ("moments", False)):
         p = method.validate({"z_range": z_range, "n_theta": 4, "n_z": 4})
-        c0, c1 = method._analyse(spiked, faces, p)[2], method._analyse(v, faces, p)[2]
+        c0, c1 = method.analyse(spiked, faces, p)[2], method.analyse(v, faces, p)[2]
         borders0 = c0.lo + c0.width * np.arange(5) / 4
         borders1 = c1.lo + c1.width * np.arange(5) / 4
         shift = np.abs(borders1 - borders0).max() / c0.width

@@ -179,7 +179,9 @@ class Wang2011(Method):
     def dithers(key: int, n_bits: int, step: float) -> np.ndarray:
         return key_rng(key, DITHER_TAG).uniform(0.0, step, size=n_bits)
 
-    def _analyse(self, v: np.ndarray, faces: np.ndarray, p: dict):
+    def analyse(self, v: np.ndarray, faces: np.ndarray, p: dict):
+        """The canonical frame (R1-R2), the positions in it and the cylindrical cells (R3): key-free,
+        so the extractor and an attacker who knows the method (``attacks.adversary``) find the same."""
         frame = normalise(v, faces, p["axis"])
         u = frame.to_frame(v)
         cells = cut_cells(u, faces, p["n_theta"], p["n_z"], p["mask"], p["assign"], p["quadrature"],
@@ -255,7 +257,7 @@ class Wang2011(Method):
                 jac[len(read):, j] = d[:, 1:].sum(axis=0)
         return jac / eps
 
-    def _deform(self, u, faces, cells, frame, chosen, targets, p, cache=None):
+    def deform(self, u, faces, cells, frame, chosen, targets, p, cache=None):
         """R5: radial factors t so that the moments of the ``chosen`` cells reach ``targets``.
 
         ``solver: bisect`` bisects every chosen cell's t on its own moment (all cells at once; the
@@ -338,7 +340,7 @@ class Wang2011(Method):
         zone = (1.0 - p["alpha_scs"]) * step / 2.0 + ZONE_SLACK * step
         faces = mesh.faces
         v = mesh.vertices.copy()
-        f0, u0, cells0 = self._analyse(v, faces, p)
+        f0, u0, cells0 = self.analyse(v, faces, p)
         chosen = self.select(cells0, u0, faces, key, p, mesh.name)
         offsets = None
         if p["dither"] == "anchored":  # the original moments' place in the lattice, kept in the record
@@ -348,7 +350,7 @@ class Wang2011(Method):
         failed = np.zeros(p["n_bits"], dtype=bool)
         jacobians: dict = {}
         for passes in range(1, p["max_passes"] + 2):
-            frame, u, cells = self._analyse(v, faces, p)
+            frame, u, cells = self.analyse(v, faces, p)
             if p["candidates"] == "recompute":
                 chosen = self.select(cells, u, faces, key, p, mesh.name)
             m = cell_moments(u, faces, cells, frame.sign)[chosen]
@@ -361,11 +363,11 @@ class Wang2011(Method):
                 break
             if p["solver"] == "newton":  # every chosen cell is an unknown: on-target ones keep their moment
                 targets = np.where(off, m + p["alpha_scs"] * (q - m), m)
-                new_u, bad = self._deform(u, faces, cells, frame, chosen, targets, p, jacobians)
+                new_u, bad = self.deform(u, faces, cells, frame, chosen, targets, p, jacobians)
                 failed |= bad
             else:
                 targets = m + p["alpha_scs"] * (q - m)
-                new_u, bad = self._deform(u, faces, cells, frame, chosen[off], targets[off], p)
+                new_u, bad = self.deform(u, faces, cells, frame, chosen[off], targets[off], p)
                 failed[np.flatnonzero(off)[bad]] = True
             v = frame.to_world(new_u)
         record = self.new_record(p, key, bits, version=RECORD_VERSION, cells=[int(c) for c in chosen],
@@ -387,7 +389,7 @@ class Wang2011(Method):
         embedded = check_payload(record["payload"], p["n_bits"])
         extra = {"closed": not bool(tested.boundary_vertices.any())}
         try:
-            frame, u, cells = self._analyse(tested.vertices, tested.faces, p)
+            frame, u, cells = self.analyse(tested.vertices, tested.faces, p)
         except MeshError:
             bits = np.zeros(p["n_bits"], dtype=np.int8)
             extra["degenerate"] = True
