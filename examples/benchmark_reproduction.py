@@ -6,8 +6,9 @@
     meshmark run configs/wang2010-venus-lambda.yaml --jobs 1   # -> results/wang2010-venus-lambda
     meshmark run configs/wang2010-venus-100k.yaml --jobs 1     # -> results/wang2010-venus-100k/run
     meshmark run configs/wang2010-venus-steps.yaml --jobs 1    # -> results/wang2010-venus-steps
+    meshmark run configs/wang2011-geometric-targets.yaml --jobs 1   # -> results/wang2011-geometric-targets
     python examples/benchmark_reproduction.py [--venus DIR] [--bins DIR] [--five DIR] [--smoothing DIR] [--venus100k DIR]
-        [--steps DIR]
+        [--steps DIR] [--targets DIR]
 
 Prints Markdown: (1) both published Venus rows of the Wang et al. 2010 benchmark beside ours,
 cell by cell, with the difference; (2) Cho's BER against the vertices per bin; (3) the
@@ -231,6 +232,23 @@ def row_means(d: pd.DataFrame, labels: dict, tool: dict) -> dict:
     return out
 
 
+def noise_floor(column: int, bits_ours: int, bits_page: int = 5 * 64) -> float:
+    """The mean |ours − page| that sampling alone gives when both rows measure the same BER (the
+    page's value p in every cell): E|X / n1 − Y / n2| with X ~ Bin(n1, p), Y ~ Bin(n2, p), n1 our
+    bits per cell (64 x keys), n2 the page's (64 x 5 trials), averaged over the 18 cells. Bits of
+    one embedding are treated as independent, so the true scatter is at least this."""
+    import numpy as np
+    from scipy.stats import binom
+
+    total = 0.0
+    for pub in PUBLISHED.values():
+        p = pub[column]
+        x, y = np.arange(bits_ours + 1), np.arange(bits_page + 1)
+        px, py = binom.pmf(x, bits_ours, p), binom.pmf(y, bits_page, p)
+        total += float(px @ np.abs(x[:, None] / bits_ours - y[None, :] / bits_page) @ py)
+    return total / len(PUBLISHED)
+
+
 def steps(run: Path, tool_run: Path, dense_run: Path) -> str:
     """Issue 22, item 5: the mean |ours − page| of each published row after each of the tool's definitions,
     in the order they were adopted: our subdivision rules and MSDM2 (``run``, read with the earlier rules),
@@ -257,10 +275,14 @@ def steps(run: Path, tool_run: Path, dense_run: Path) -> str:
         d = _rows(dense_run)
         columns += [("+ the 100.8 k Venus", row_means(d, labels(False), tools)),
                     ("(100.8 k, λ = 0.03)", row_means(d, labels(False), {**tools, "smooth_laplacian": 0.03}))]
-    out = ["| row | " + " | ".join(name for name, _ in columns) + " |", "| --- |" + " ---: |" * len(columns)]
+    out = ["| row | " + " | ".join(name for name, _ in columns) + " | sampling floor, 5 keys / 2 keys |",
+           "| --- |" + " ---: |" * (len(columns) + 1)]
     for r, proto in rows:
         vals = [f"{c[(r, proto)][0]:.3f}" if (r, proto) in c else "–" for _, c in columns]
-        out.append(f"| {r}, {proto.capitalize()} | " + " | ".join(vals) + " |")
+        col = {("perceptual", False): 0, ("perceptual", True): 1, ("geometric", False): 2, ("geometric", True): 3}[
+            (proto, r == "Wang")]
+        floor = f"{noise_floor(col, 5 * 64):.3f} / {noise_floor(col, 2 * 64):.3f}"
+        out.append(f"| {r}, {proto.capitalize()} | " + " | ".join(vals) + f" | {floor} |")
     # issue 23's per-cell check: Wang's smoothing and subdivision cells within 0.10 of the page
     out.append("\nWang's smoothing and subdivision cells more than 0.10 from the page:\n")
     for name, c in columns:
@@ -273,6 +295,28 @@ def steps(run: Path, tool_run: Path, dense_run: Path) -> str:
     return "\n".join(out)
 
 
+def wang_targets(run: Path, dense_run: Path) -> str:
+    """Issue 23: the Geometric row of Wang 2011 at several embedding distortions (``run``: labels
+    ``wang2011@T``; ``dense_run``'s ``wang2011-geometric`` is the published 0.018 %), each cell and
+    the mean |ours − page| of the row at each distortion."""
+    d = pd.concat([_rows(run), _rows(dense_run)[lambda x: x.method_label == "wang2011-geometric"]])
+    d = d[[a != "smooth_laplacian" or json.loads(lv).get("lambda_") == 0.1 for a, lv in zip(d.attack, d.level)]]
+    emb = d.groupby("method_label").embed_mrms.mean().sort_values()
+    labels = list(emb.index)
+    means = {lb: row_means(d, {("Wang", "geometric"): lb}, {}) for lb in labels}
+    out = ["| attack | page (0.018 %) | " + " | ".join(f"{emb[lb] * 100:.4f} %" for lb in labels) + " |",
+           "| --- | ---: |" + " ---: |" * len(labels)]
+    for (attack, x), pub in PUBLISHED.items():
+        vals = []
+        for lb in labels:
+            cells = means[lb].get(("Wang", "geometric"), (0, {}))[1]
+            vals.append(f"{cells[(attack, x)][0]:.3f}" if (attack, x) in cells else "–")
+        out.append(f"| {_label(attack, x)} | {pub[3]:.2f} | " + " | ".join(vals) + " |")
+    out.append("| mean \\|ours − page\\| | | " + " | ".join(
+        f"{means[lb][('Wang', 'geometric')][0]:.3f}" if ("Wang", "geometric") in means[lb] else "–" for lb in labels) + " |")
+    return "\n".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--venus", default="results/wang2010-venus")
@@ -281,7 +325,12 @@ def main() -> None:
     ap.add_argument("--smoothing", default="results/wang2010-venus-lambda")
     ap.add_argument("--venus100k", default="results/wang2010-venus-100k/run")
     ap.add_argument("--steps", default="results/wang2010-venus-steps")
+    ap.add_argument("--targets", default="results/wang2011-geometric-targets")
     args = ap.parse_args()
+    if (Path(args.targets) / "results.csv").is_file():
+        print(f"## Wang 2011, Geometric, at several embedding distortions ({args.targets}, {args.venus100k})\n")
+        print(wang_targets(Path(args.targets), Path(args.venus100k)))
+        print()
     if (Path(args.steps) / "results.csv").is_file():
         print(f"## What each tool definition is worth ({args.steps}, {args.venus}, {args.venus100k})\n")
         print(steps(Path(args.steps), Path(args.venus), Path(args.venus100k)))
