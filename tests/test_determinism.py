@@ -115,6 +115,8 @@ def test_same_config_same_csv_across_runs_and_jobs(runs):
     raw = [list(csv.reader(open(out / "results.csv", newline=""))) for out, _, _ in runs.values()]
     t = header.index("t_extract_s")
     assert all(r[t] for r in raw[0][1:])
+    m = raw[0][0].index("t_metrics_s")  # issue 27: every row says what its attack metrics cost
+    assert all(float(r[m]) >= 0 for r in raw[0][1:])
 
 
 def test_random_cells_differ_between_trials(runs):

@@ -160,6 +160,32 @@ def test_changed_method_param_reruns_only_that_setting(tmp_path, monkeypatch):
     assert len(spy.cells()) == N_CELLS
 
 
+def test_a_cell_stored_before_a_later_timing_column_is_reused(tmp_path, monkeypatch, reference):
+    """Issue 27: a timing column added to the CSV (``results.LATER_COLUMNS``) does not make every stored
+    cell stale: a cell file written without it (its key and rows as an older meshmark wrote them) is
+    reused, and its rows read that column as empty."""
+    from bench.sweep.results import LATER_COLUMNS
+    from bench.sweep.store import _rows_sha256
+
+    out = tmp_path / "out"
+    _execute(_cfg(tmp_path), out)
+    files = sorted((out / "cells").glob("*/*.json"))
+    assert len(files) == N_CELLS
+    for f in files:  # rewrite each cell as it was stored before the later columns
+        doc = json.loads(f.read_text())
+        keep = [i for i, c in enumerate(doc["columns"]) if c not in LATER_COLUMNS]
+        assert len(keep) == len(doc["columns"]) - len(LATER_COLUMNS)
+        doc["columns"] = [doc["columns"][i] for i in keep]
+        doc["rows"] = [[r[i] for i in keep] for r in doc["rows"]]
+        doc["sha256"] = _rows_sha256(doc["rows"])
+        f.write_text(json.dumps(doc))
+    spy = _Spy(monkeypatch)
+    _, rows = _execute(_cfg(tmp_path), out)
+    assert spy.calls == []  # nothing ran again
+    assert _csv(rows) == reference[1]
+    assert {r["t_metrics_s"] for r in rows} == {""}
+
+
 def test_package_version_is_part_of_the_key(tmp_path, monkeypatch):
     out = tmp_path / "out"
     _execute(_cfg(tmp_path), out)

@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 
 from bench.cli import main
-from bench.sweep.results import atomic_write, safe_name
+from bench.sweep.results import TIMING_COLUMNS, atomic_write, safe_name
 from bench.sweep.store import LOCK_NAME, OutputLock, StoreWarning
 
 VENV_BIN = Path(sys.executable).parent
@@ -119,7 +119,7 @@ def test_truncated_and_garbled_cell_files_are_reported_and_rerun(tmp_path, capsy
 def _no_timing(text: str) -> list[dict]:
     rows = list(csv.DictReader(text.splitlines()))
     for r in rows:
-        for c in ("t_embed_s", "t_attack_s", "t_extract_s"):
+        for c in TIMING_COLUMNS:
             r.pop(c)
     return rows
 

@@ -19,12 +19,16 @@ COLUMNS = [
     "rho", "p_value", "ber", "detected", "n_watermarked",
     "embed_mrms", "embed_hausdorff", "embed_msdm2", "embed_msdm",
     "attack_mrms", "attack_hausdorff", "attack_msdm2", "attack_msdm", "n_vertices_attacked",
-    "t_embed_s", "t_attack_s", "t_extract_s", "status", "error",
+    "t_embed_s", "t_attack_s", "t_extract_s", "t_metrics_s", "status", "error",
     "hypothesis", "extract_key",
     "strength", "calib_target", "calib_reached", "calib_evaluations",
     "attack_strength", "attack_calib_target", "attack_calib_reached", "attack_calib_evaluations",
 ]
-TIMING_COLUMNS = ("t_embed_s", "t_attack_s", "t_extract_s")
+TIMING_COLUMNS = ("t_embed_s", "t_attack_s", "t_extract_s", "t_metrics_s")
+#: Columns added after runs had stored cells (``bench.sweep.store``): a stored cell that lacks them is
+#: still the same cell (they are left out of its key) and reads them as empty. Only columns that no
+#: result depends on belong here (timings); a new measured column must run every cell again.
+LATER_COLUMNS = ("t_metrics_s",)
 
 
 PACKAGES = ("meshmark", "numpy", "scipy", "pymeshlab", "trimesh", "pandas", "matplotlib",

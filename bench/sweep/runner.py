@@ -194,13 +194,14 @@ def embed_group(group: Group, embed_metrics: list[str]) -> Embedding:
             params[c.param], strength_param = c.strength, c.param
         else:
             watermarked, record = method.embed(original, group.key, **group.method_params)
-        base_row["t_embed_s"] = time.perf_counter() - t0
+        base_row["t_embed_s"] = time.perf_counter() - t0  # an error row of the self-check keeps this
         check_record(record, method.name)
         from watermark.selfcheck import check_embedding, storage_for  # issue 16: as save_meshes stores it
 
         check_embedding(method, original, watermarked, record, storage_for(".ply"))
         for name, value in metric_lib.measure(embed_metrics, original, watermarked).items():
             base_row[f"embed_{name}"] = value
+        base_row["t_embed_s"] = time.perf_counter() - t0  # with the self-check and the embedding's metrics
     except Exception as exc:
         return Embedding(base_row, error=f"embed: {_one_line(exc)}")
     return Embedding(base_row, watermarked, record, params=params, strength_param=strength_param)
@@ -343,8 +344,10 @@ def _attack_row(row: dict, cell: Cell, target: Mesh, method, record: dict, origi
         stage = "extract"
         _extract_into(row, method, attacked, record, original)
         stage = "metric"
+        t0 = time.perf_counter()
         for name, value in measure(attacked).items():
             row[f"attack_{name}"] = value
+        row["t_metrics_s"] = time.perf_counter() - t0
         row["status"] = "ok"
     except Exception as exc:
         row.update(status="error", error=f"{stage}: {_one_line(exc)}")

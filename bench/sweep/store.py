@@ -17,7 +17,7 @@ import os
 from functools import lru_cache
 from pathlib import Path
 
-from .results import atomic_write, encode_rows
+from .results import LATER_COLUMNS, atomic_write, encode_rows
 from .config import stable_json
 
 STORE_FORMAT = 2  # 2: every cell file carries the SHA-256 of its rows
@@ -36,7 +36,8 @@ def package_version() -> str:
 def group_key_parts(group, model_sha256: str, embed_metrics, attack_metrics, columns) -> dict:
     """What every cell of a group depends on (besides the cell itself)."""
     parts = {
-        "format": STORE_FORMAT, "version": package_version(), "columns": list(columns),
+        "format": STORE_FORMAT, "version": package_version(),
+        "columns": [c for c in columns if c not in LATER_COLUMNS],
         "model": group.model, "model_sha256": model_sha256,
         "method": group.method, "method_label": group.method_label, "method_params": group.method_params,
         "calibrate": group.calibrate, "key": int(group.key),
@@ -124,7 +125,9 @@ class CellStore:
             return self._damaged(path, "is not valid JSON (truncated or garbled)")
         if not isinstance(doc, dict) or not isinstance(doc.get("rows"), list):
             return self._damaged(path, "is not a cell file")
-        if doc.get("format") != STORE_FORMAT or doc.get("key") != key or doc.get("columns") != self.columns:
+        stored = doc.get("columns")
+        earlier = [c for c in self.columns if c not in LATER_COLUMNS]  # a cell stored before LATER_COLUMNS
+        if doc.get("format") != STORE_FORMAT or doc.get("key") != key or stored not in (self.columns, earlier):
             return None  # another version's file: not damaged, just not this cell
         if doc.get("sha256") != _rows_sha256(doc["rows"]):
             return self._damaged(path, "does not match its checksum")
@@ -134,7 +137,7 @@ class CellStore:
             meshes = doc.get("meshes")
             if not meshes or not all((self.root.parent / p).is_file() for p in meshes):
                 return None
-        return [dict(zip(self.columns, values)) for values in doc["rows"]]
+        return [dict(dict.fromkeys(self.columns, ""), **dict(zip(stored, values))) for values in doc["rows"]]
 
     @staticmethod
     def _damaged(path: Path, why: str) -> None:
