@@ -13,6 +13,12 @@ import math
 import numpy as np
 
 from .mepp2_surface import mepp2_surface
+from .msdm2_kernels import curvature_tensors
+
+#: The neighbourhood passes run compiled (``bench.metrics.msdm2_kernels``: one centre at a time,
+#: flat memory); False runs the numpy passes over chunks of centres below, the same floats
+#: (``tests/test_msdm2.py`` compares them).
+COMPILED = True
 
 
 #: Upper bound on the number of (centre, vertex) slots a traversal chunk may address densely
@@ -220,16 +226,19 @@ class PreparedMesh:
         todo = sorted({r for r in radii if r not in self._curv_cache})
         if todo:
             n = self.n
-            acc = np.zeros((len(todo), 6, n))
-            nan = np.zeros((len(todo), n), dtype=bool)
-            rmax = max(todo)
-            chunks, size = self.chunks()
+            if COMPILED:
+                acc, nan = curvature_tensors(self, todo)
+            else:
+                acc = np.zeros((len(todo), 6, n))
+                nan = np.zeros((len(todo), n), dtype=bool)
+                rmax = max(todo)
+                chunks, size = self.chunks()
 
-            def work(c0, c1, visited):
-                _, _, _, E = self.traverse_chunk(c0, c1, rmax, visited)
-                acc[:, :, c0:c1], nan[:, c0:c1] = _curv_tensor_chunk(self, E, c0, c1 - c0, todo)
+                def work(c0, c1, visited):
+                    _, _, _, E = self.traverse_chunk(c0, c1, rmax, visited)
+                    acc[:, :, c0:c1], nan[:, c0:c1] = _curv_tensor_chunk(self, E, c0, c1 - c0, todo)
 
-            run_chunks(work, chunks, size * n)
+                run_chunks(work, chunks, size * n)
             for i, r in enumerate(todo):
                 a = acc[i] / (math.pi * r * r)
                 T = np.empty((n, 3, 3))

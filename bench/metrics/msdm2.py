@@ -48,7 +48,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import curvature
 from .curvature import PreparedMesh, row_dot, run_chunks
+from .msdm2_kernels import statistics
 
 __all__ = ["msdm2", "msdm2_directed", "prepare"]
 
@@ -127,15 +129,18 @@ def _directed(px: PreparedMesh, py: PreparedMesh):
     k1 = [kx[r] for r in curv_r]
     k2 = [np.einsum("ij,ij->i", ky[r][tri], wbar) for r in curv_r]
     hs = [rc * _NEIGH_FACTOR * maxdim for rc in rcs]
-    local = np.zeros(n)
-    chunks, size = px.chunks()
+    if curvature.COMPILED:
+        local = statistics(px, hs, near, k1, k2)
+    else:
+        local = np.zeros(n)
+        chunks, size = px.chunks()
 
-    def work(c0, c1, visited):
-        pc, pa, pd2, E = px.traverse_chunk(c0, c1, max(hs), visited,
-                                          crossing=[h * h for h in hs])
-        local[c0:c1] = _stats_chunk(pc, pa, pd2, E, c0, c1 - c0, near, k1, k2, hs)
+        def work(c0, c1, visited):
+            pc, pa, pd2, E = px.traverse_chunk(c0, c1, max(hs), visited,
+                                              crossing=[h * h for h in hs])
+            local[c0:c1] = _stats_chunk(pc, pa, pd2, E, c0, c1 - c0, near, k1, k2, hs)
 
-    run_chunks(work, chunks, size * n)
+        run_chunks(work, chunks, size * n)
     local /= _NB_LEVELS
     return float(np.mean(local ** 3) ** (1.0 / 3.0)), local
 
