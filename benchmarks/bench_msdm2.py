@@ -5,6 +5,18 @@ the centroid, the Wang et al. 2010 definition, fixed seed); both directions are 
 ``--repeat`` runs). Every model runs in a fresh subprocess so that its peak RSS is its own.
 
     /work/venv/bin/python benchmarks/bench_msdm2.py [--repeat 3] [--models a.off b.off ...]
+
+``--compare REV`` (e.g. ``main``) times instead the call a sweep makes (``bench.metrics.measure``
+during a strength calibration: ``msdm2(X, Y, prep_y=prep)``, symmetric, the reference ``Y``
+prepared once and kept, a new ``X`` every call) with git revision REV's code and the working
+tree's, in turns, each in a fresh process (``benchmarks/revision.py``): the first call of a
+process is untimed (compilation, the reference's preparation), then ``--calls`` calls on noisy
+copies (uniform noise of 0.1 % of the mean distance to the centroid, seeds 1, 2, ...). Prints
+every turn's best and median seconds per call, the ratio, and whether every global and local
+value is identical bit for bit (sha256 of the arrays). ``--models`` names one model for it
+(default the Bunny).
+
+    /work/venv/bin/python benchmarks/bench_msdm2.py --compare main [--calls 4] [--repeat 2]
 """
 from __future__ import annotations
 
@@ -59,12 +71,79 @@ def run_one(path: str, repeat: int) -> dict:
     return out
 
 
+def _noisy(v, seed):
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    dbar = np.linalg.norm(v - v.mean(axis=0), axis=1).mean()
+    return v + rng.uniform(-1e-3 * dbar, 1e-3 * dbar, v.shape)
+
+
+def calls_child(spec: dict) -> dict:
+    """``spec['calls']`` sweep-like calls (see the module docstring) with the code on ``sys.path``."""
+    import hashlib
+
+    import numpy as np
+
+    from bench.metrics import msdm2 as M
+    from watermark.mesh import load_mesh_as_given
+
+    m = load_mesh_as_given(spec["model"])
+    v, f = m.vertices, m.faces
+    prep = M.prepare(v, f)
+    M.msdm2(_noisy(v, 0), f, v, f, prep_y=prep)  # compiles, prepares the reference
+    walls, digest, values = [], hashlib.sha256(), []
+    for k in range(1, spec["calls"] + 1):
+        x = _noisy(v, k)
+        t = time.perf_counter()
+        r = M.msdm2(x, f, v, f, prep_y=prep)
+        walls.append(time.perf_counter() - t)
+        values.append(r["msdm2"])
+        for key in ("local_x", "local_y", "local_x_copies", "local_y_copies"):
+            digest.update(np.ascontiguousarray(r[key]).tobytes())
+        digest.update(np.array([r["msdm2"], r["x_to_y"], r["y_to_x"]]).tobytes())
+    return {"walls": walls, "values": values, "digest": digest.hexdigest(), "load": os.getloadavg()[0]}
+
+
+def compare(rev: str, model: str, calls: int, repeat: int) -> None:
+    import numpy as np
+
+    from revision import checkout, run_child
+
+    print(f"msdm2 per sweep call, {Path(model).name}: {calls} calls a turn, {repeat} turns each; "
+          f"load average {os.getloadavg()[0]:.2f}", flush=True)
+    spec = {"model": model, "calls": calls}
+    with checkout(rev) as (tree, commit):
+        best, out = {}, {}
+        for i in range(repeat):
+            for label, path in ((f"{rev} ({commit})", tree), ("working tree", ROOT)):
+                r = run_child(__file__, spec, path)
+                out.setdefault(label, r)
+                print(f"  turn {i + 1}, {label}: best {min(r['walls']):.3f} s, median "
+                      f"{float(np.median(r['walls'])):.3f} s a call (load {r['load']:.2f})", flush=True)
+                best[label] = min(best.get(label, np.inf), min(r["walls"]))
+    (old_label, old), (new_label, new) = best.items()
+    same = out[old_label]["digest"] == out[new_label]["digest"]
+    print(f"  {old_label}: {old:.3f} s; working tree: {new:.3f} s; ratio {old / new:.2f}x (best call of each)")
+    print(f"  every global and local value identical: {'yes' if same else 'NO'} "
+          f"(msdm2 of the calls: {', '.join(f'{x:.6f}' for x in out[new_label]['values'])})")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--models", nargs="*", help="mesh files (default: Bimba, Bunny, Dragon)")
+    ap.add_argument("--compare", metavar="REV", help="sweep-like calls, REV's code against the working tree's")
+    ap.add_argument("--calls", type=int, default=4, help="timed calls a turn with --compare")
     ap.add_argument("--_child", help=argparse.SUPPRESS)
+    ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.child:
+        print(json.dumps(calls_child(json.loads(args.child))))
+        return 0
+    if args.compare:
+        compare(args.compare, (args.models or [str(MODELS_DIR / DEFAULT_MODELS[1][1])])[0], args.calls, args.repeat)
+        return 0
     if args._child:
         print(json.dumps(run_one(args._child, args.repeat)))
         return 0

@@ -225,13 +225,10 @@ surface_distance(a, a.with_vertices(a.vertices * 1.01))
 
 def compare(config: str, rev: str, jobs: int, threads: str, repeat: int) -> None:
     """Revision ``rev``'s code against the working tree's, in turns, in this run (``--compare``)."""
-    tmp = Path(tempfile.mkdtemp(prefix="meshmark-compare-"))
-    tree = tmp / "rev"
-    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), rev], check=True,
-                   capture_output=True, text=True)
-    try:
-        commit = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], check=True,
-                                capture_output=True, text=True).stdout.strip()
+    from revision import checkout
+
+    with checkout(rev) as (tree, commit), tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
         # the working tree's compiled kernels (numba, cached on disk) are built once before timing,
         # as any install does on its first run
         t = time.perf_counter()
@@ -262,12 +259,6 @@ def compare(config: str, rev: str, jobs: int, threads: str, repeat: int) -> None
               + (f"; only in {rev}: {', '.join(sorted(cols_a - cols_b))}" if cols_a - cols_b else "")
               + (f"; only in the working tree: {', '.join(sorted(cols_b - cols_a))}" if cols_b - cols_a else "")
               + ")")
-    finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False,
-                       capture_output=True)
-        import shutil
-
-        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def main(argv=None) -> int:
