@@ -40,10 +40,55 @@ def _safe_asin(s: np.ndarray) -> np.ndarray:
     return np.arcsin(np.clip(s, -1.0, 1.0))
 
 
+class _Topology:
+    """What of a ``PreparedMesh`` depends on the faces alone: MEPP2's reader (``mepp2_surface``:
+    the faces it keeps, the vertex copies it adds), the unique edges ``eu < ev`` with the face on
+    each side (``fa``: of halfedge eu->ev, ``fb``: of ev->eu; -1 if absent), which edges are
+    interior, and the vertex -> (neighbour, edge) adjacency (CSR, ``slot_from`` the vertex of
+    each slot)."""
+
+    def __init__(self, given_f: np.ndarray, n_given: int):
+        self.given_f = given_f
+        _, f, self.copied_from = mepp2_surface(np.zeros((n_given, 3)), given_f)
+        self.f = f
+        n = n_given + len(self.copied_from)
+        # halfedges i->j of face k
+        hs = f.ravel()
+        hd = f[:, [1, 2, 0]].ravel()
+        hf = np.repeat(np.arange(len(f)), 3)
+        lo, hi = np.minimum(hs, hd), np.maximum(hs, hd)
+        ukey = lo * n + hi
+        ekey, inv, cnt = np.unique(ukey, return_inverse=True, return_counts=True)
+        ne = len(ekey)
+        self.eu, self.ev = eu, ev = ekey // n, ekey % n  # eu < ev
+        fwd = hs < hd
+        self.fa = np.full(ne, -1, dtype=np.int64)
+        self.fb = np.full(ne, -1, dtype=np.int64)
+        self.fa[inv[fwd]] = hf[fwd]
+        self.fb[inv[~fwd]] = hf[~fwd]
+        nfwd = np.bincount(inv[fwd], minlength=ne)
+        # an edge is interior (carries a dihedral angle) iff it has exactly one halfedge each way;
+        # borders, and the non-manifold or inconsistently oriented edges a halfedge structure
+        # could not hold, contribute nothing
+        self.interior = (cnt == 2) & (nfwd == 1)
+        rows = np.concatenate([eu, ev])
+        cols = np.concatenate([ev, eu])
+        eids = np.concatenate([np.arange(ne), np.arange(ne)])
+        order = np.argsort(rows, kind="stable")
+        self.nbr = cols[order].astype(np.int64)
+        self.nbr_edge = eids[order].astype(np.int64)
+        self.slot_from = rows[order]
+        self.indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=n), out=self.indptr[1:])
+
+
 class PreparedMesh:
     """Connectivity and per-edge quantities of one mesh (what MEPP2's halfedge structure gives)."""
 
-    def __init__(self, v, f):
+    def __init__(self, v, f, like: "PreparedMesh | None" = None):
+        """``like``: a prepared mesh whose given faces may equal ``f`` (an attacked copy that moved
+        only vertices); its connectivity (MEPP2's reader, edges, adjacency) is then reused, the
+        same arrays that would be computed from ``f`` again."""
         v = np.ascontiguousarray(v, dtype=np.float64)
         f = np.ascontiguousarray(f, dtype=np.int64)
         if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
@@ -54,15 +99,24 @@ class PreparedMesh:
             raise ValueError("face index out of range")
         if not np.isfinite(v).all():
             raise ValueError("NaN or infinite vertex coordinates")
+        self.n_given = len(v)
+        if like is not None and like.n_given == len(v) and np.array_equal(like.given_f, f):
+            self.topology = like.topology
+        else:
+            self.topology = _Topology(f, len(v))
+        self.given_f = self.topology.given_f
+        t = self.topology
         # the mesh MEPP2 would build from these arrays: copies of the vertices its reader
         # duplicates are appended (and iterated over); local values are returned for the given ones
-        self.n_given = len(v)
-        v, f, self.copied_from = mepp2_surface(v, f)
+        self.copied_from = t.copied_from
+        v = np.concatenate([v, v[t.copied_from]]) if len(t.copied_from) else v
+        f = t.f
         self.v = v
         self.f = f
-        n = len(v)
-        self.n = n
+        self.n = n = len(v)
         self.maxdim = max_bbox_side(v)
+        self.indptr, self.nbr, self.nbr_edge = t.indptr, t.nbr, t.nbr_edge
+        eu, ev, fa, fb, interior = t.eu, t.ev, t.fa, t.fb, t.interior
 
         # unit face normals (CGAL::unit_normal); a degenerate face gets 0 instead of NaN
         p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
@@ -70,29 +124,9 @@ class PreparedMesh:
         nrm = np.linalg.norm(cr, axis=1, keepdims=True)
         fn = np.divide(cr, nrm, out=np.zeros_like(cr), where=nrm > 0)
 
-        # halfedges i->j of face k
-        hs = f.ravel()
-        hd = f[:, [1, 2, 0]].ravel()
-        hf = np.repeat(np.arange(len(f)), 3)
-        lo, hi = np.minimum(hs, hd), np.maximum(hs, hd)
-        ukey = lo * n + hi
-        ekey, inv, cnt = np.unique(ukey, return_inverse=True, return_counts=True)
-        ne = len(ekey)
-        eu, ev = ekey // n, ekey % n  # eu < ev
-        # face on the side of halfedge eu->ev (fa) and of ev->eu (fb); -1 if absent
-        fwd = hs < hd
-        fa = np.full(ne, -1, dtype=np.int64)
-        fb = np.full(ne, -1, dtype=np.int64)
-        fa[inv[fwd]] = hf[fwd]
-        fb[inv[~fwd]] = hf[~fwd]
-        nfwd = np.bincount(inv[fwd], minlength=ne)
-        # an edge is interior (carries a dihedral angle) iff it has exactly one halfedge each way;
-        # borders, and the non-manifold or inconsistently oriented edges a halfedge structure
-        # could not hold, contribute nothing
-        interior = (cnt == 2) & (nfwd == 1)
         d = v[eu] - v[ev]
         elen = np.linalg.norm(d, axis=1)
-        beta = np.zeros(ne)
+        beta = np.zeros(len(eu))
         ok = interior & (elen > 0)
         # MEPP2, at vertex a = ev with neighbour b = eu: vec = b - a, n1 = face of halfedge b->a,
         # n2 = face of a->b; sine = (n1 x n2) . vec / |vec| (the same from either end)
@@ -107,18 +141,8 @@ class PreparedMesh:
         self.edge_len = elen
         self.edge_beta = beta
         self.edge_dir = np.divide(d, elen[:, None], out=np.zeros_like(d), where=elen[:, None] > 0)
-
-        # vertex -> (neighbour, edge) adjacency, CSR
-        rows = np.concatenate([eu, ev])
-        cols = np.concatenate([ev, eu])
-        eids = np.concatenate([np.arange(ne), np.arange(ne)])
-        order = np.argsort(rows, kind="stable")
-        self.nbr = cols[order].astype(np.int64)
-        self.nbr_edge = eids[order].astype(np.int64)
-        self.indptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(rows, minlength=n), out=self.indptr[1:])
         # b - a for every adjacency slot a -> b
-        self.slot_vec = v[self.nbr] - v[rows[order]]
+        self.slot_vec = v[self.nbr] - v[t.slot_from]
         self._curv_cache: dict[float, np.ndarray] = {}
         self._aabb = None
 

@@ -50,7 +50,7 @@ import numpy as np
 
 from . import curvature
 from .curvature import PreparedMesh, row_dot, run_chunks
-from .msdm2_kernels import statistics
+from .msdm2_kernels import heron_weights, statistics
 
 __all__ = ["msdm2", "msdm2_directed", "prepare"]
 
@@ -80,6 +80,8 @@ def _match(px: np.ndarray, py: PreparedMesh):
     fid = np.asarray(fid, dtype=np.int64).ravel()
     near = np.ascontiguousarray(near, dtype=np.float64)
     tri = py.f[fid]
+    if curvature.COMPILED:
+        return near, tri, heron_weights(px, py.v, tri)
     x1, x2, x3 = py.v[tri[:, 0]], py.v[tri[:, 1]], py.v[tri[:, 2]]
     nr = lambda d: np.sqrt(np.einsum("ij,ij->i", d, d))  # noqa: E731
     l1, l2, l3 = nr(x3 - x2), nr(x1 - x3), nr(x1 - x2)
@@ -200,7 +202,7 @@ def msdm2_directed(vx, fx, vy, fy) -> tuple[float, np.ndarray]:
     per-vertex local values of X, shape ``(n_x,)``.
     """
     px = PreparedMesh(vx, fx)
-    g, local = _directed(px, PreparedMesh(vy, fy))
+    g, local = _directed(px, PreparedMesh(vy, fy, like=px))
     return g, local[:px.n_given]
 
 
@@ -223,7 +225,9 @@ def msdm2(vx, fx, vy, fy, symmetric: bool = True, prep_y: PreparedMesh | None = 
     the given vertices; ``local_x_copies`` / ``local_y_copies`` those of the vertex copies MEPP2's
     reader adds (``mepp2_surface``; usually empty): a global value is the cube mean of both.
     """
-    px, py = PreparedMesh(vx, fx), (prep_y if prep_y is not None else PreparedMesh(vy, fy))
+    # an attacked copy that moved only vertices shares the reference's connectivity
+    px = PreparedMesh(vx, fx, like=prep_y)
+    py = prep_y if prep_y is not None else PreparedMesh(vy, fy, like=px)
     if symmetric:
         # both directions need each mesh's curvature at the radii of both maxdims: one traversal
         radii = [md * rc for md in (px.maxdim, py.maxdim) for rc in _scales()]

@@ -282,3 +282,44 @@ def statistics(prep, hs, near, k1, k2):
     return _statistics(prep.indptr, prep.nbr, prep.slot_vec, np.asarray(hs, np.float64),
                        np.ascontiguousarray(near, np.float64), np.ascontiguousarray(np.stack(k1)),
                        np.ascontiguousarray(np.stack(k2)), *_buffers(prep.n))
+
+
+@njit(inline="always", **_JIT)
+def _norm(x0, x1, x2):
+    return math.sqrt(_edot(x0, x1, x2, x0, x1, x2))
+
+
+@njit(**_JIT)
+def _heron(p, v, tri):
+    w = np.empty((p.shape[0], 3))
+    for i in range(p.shape[0]):
+        i1, i2, i3 = tri[i, 0], tri[i, 1], tri[i, 2]
+        l1 = _norm(v[i3, 0] - v[i2, 0], v[i3, 1] - v[i2, 1], v[i3, 2] - v[i2, 2])
+        l2 = _norm(v[i1, 0] - v[i3, 0], v[i1, 1] - v[i3, 1], v[i1, 2] - v[i3, 2])
+        l3 = _norm(v[i1, 0] - v[i2, 0], v[i1, 1] - v[i2, 1], v[i1, 2] - v[i2, 2])
+        t1 = _norm(v[i1, 0] - p[i, 0], v[i1, 1] - p[i, 1], v[i1, 2] - p[i, 2])
+        t2 = _norm(v[i2, 0] - p[i, 0], v[i2, 1] - p[i, 1], v[i2, 2] - p[i, 2])
+        t3 = _norm(v[i3, 0] - p[i, 0], v[i3, 1] - p[i, 1], v[i3, 2] - p[i, 2])
+        p1 = (l1 + t2 + t3) / 2
+        p2 = (t1 + l2 + t3) / 2
+        p3 = (t1 + t2 + l3) / 2
+        a1 = p1 * (p1 - l1) * (p1 - t3) * (p1 - t2)
+        a2 = p2 * (p2 - l2) * (p2 - t3) * (p2 - t1)
+        a3 = p3 * (p3 - l3) * (p3 - t1) * (p3 - t2)
+        a1 = math.sqrt(a1) if a1 > 0 else 0.0
+        a2 = math.sqrt(a2) if a2 > 0 else 0.0
+        a3 = math.sqrt(a3) if a3 > 0 else 0.0
+        s = a1 + a2 + a3
+        if s > 0:
+            w[i, 0], w[i, 1], w[i, 2] = a1 / s, a2 / s, a3 / s
+        else:
+            w[i, 0] = w[i, 1] = w[i, 2] = 1.0 / 3.0
+    return w
+
+
+def heron_weights(p, v, tri):
+    """MEPP2's interpolation weights of the points ``p`` on the faces ``tri`` of ``v``: Heron
+    areas of the triangles the unprojected point makes with each edge, normalised (1/3 each when
+    all are 0); the floats of ``msdm2._match``'s numpy version (``(a0 + a1) + a2`` is numpy's sum
+    of a row of three)."""
+    return _heron(np.ascontiguousarray(p, np.float64), v, np.ascontiguousarray(tri, np.int64))
