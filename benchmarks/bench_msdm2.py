@@ -92,17 +92,18 @@ def calls_child(spec: dict) -> dict:
     v, f = m.vertices, m.faces
     prep = M.prepare(v, f)
     M.msdm2(_noisy(v, 0), f, v, f, prep_y=prep)  # compiles, prepares the reference
-    walls, digest, values = [], hashlib.sha256(), []
+    walls, cpus, digest, values = [], [], hashlib.sha256(), []
     for k in range(1, spec["calls"] + 1):
         x = _noisy(v, k)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         r = M.msdm2(x, f, v, f, prep_y=prep)
         walls.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
         values.append(r["msdm2"])
         for key in ("local_x", "local_y", "local_x_copies", "local_y_copies"):
             digest.update(np.ascontiguousarray(r[key]).tobytes())
         digest.update(np.array([r["msdm2"], r["x_to_y"], r["y_to_x"]]).tobytes())
-    return {"walls": walls, "values": values, "digest": digest.hexdigest(), "load": os.getloadavg()[0]}
+    return {"walls": walls, "cpus": cpus, "values": values, "digest": digest.hexdigest(), "load": os.getloadavg()[0]}
 
 
 def compare(rev: str, model: str, calls: int, repeat: int) -> None:
@@ -114,17 +115,20 @@ def compare(rev: str, model: str, calls: int, repeat: int) -> None:
           f"load average {os.getloadavg()[0]:.2f}", flush=True)
     spec = {"model": model, "calls": calls}
     with checkout(rev) as (tree, commit):
-        best, out = {}, {}
+        best, cpu, out = {}, {}, {}
         for i in range(repeat):
             for label, path in ((f"{rev} ({commit})", tree), ("working tree", ROOT)):
                 r = run_child(__file__, spec, path)
                 out.setdefault(label, r)
                 print(f"  turn {i + 1}, {label}: best {min(r['walls']):.3f} s, median "
-                      f"{float(np.median(r['walls'])):.3f} s a call (load {r['load']:.2f})", flush=True)
+                      f"{float(np.median(r['walls'])):.3f} s a call; CPU best {min(r['cpus']):.3f} s "
+                      f"(load {r['load']:.2f})", flush=True)
                 best[label] = min(best.get(label, np.inf), min(r["walls"]))
+                cpu[label] = min(cpu.get(label, np.inf), min(r["cpus"]))
     (old_label, old), (new_label, new) = best.items()
     same = out[old_label]["digest"] == out[new_label]["digest"]
-    print(f"  {old_label}: {old:.3f} s; working tree: {new:.3f} s; ratio {old / new:.2f}x (best call of each)")
+    print(f"  {old_label}: {old:.3f} s; working tree: {new:.3f} s; ratio {old / new:.2f}x (best call of each); "
+          f"CPU {cpu[old_label]:.3f} s / {cpu[new_label]:.3f} s = {cpu[old_label] / cpu[new_label]:.2f}x")
     print(f"  every global and local value identical: {'yes' if same else 'NO'} "
           f"(msdm2 of the calls: {', '.join(f'{x:.6f}' for x in out[new_label]['values'])})")
 

@@ -293,3 +293,57 @@ def test_prepared_reference_gives_the_same_floats():
         for k in ("local_x", "local_y"):
             assert np.array_equal(fresh[k], reused[k]), k
         assert measure(["msdm2"], cow, other)["msdm2"] == fresh["msdm2"]
+
+
+def _same(a: dict, b: dict) -> bool:
+    return all((a[k] == b[k]) if not isinstance(a[k], np.ndarray) else
+               (a[k].dtype == b[k].dtype and np.array_equal(a[k], b[k])) for k in a)
+
+
+def test_compiled_passes_give_the_numpy_floats(monkeypatch):
+    """Issue 27: the compiled traversal, curvature tensors, local statistics and Heron weights
+    (``bench.metrics.msdm2_kernels``) give every global and local value of the numpy passes
+    (``curvature.COMPILED = False``: the implementation checked against MEPP2 above) bit for bit:
+    noise (the reference's connectivity reused), a scaled copy (other radii), smoothing, Loop
+    subdivision (another connectivity), the three degenerate meshes (NaN tensors, MEPP2's vertex
+    copies), in both directions, fresh and with a prepared reference."""
+    from attacks import apply_attack
+    from bench.metrics import curvature
+    from bench.metrics.msdm2 import prepare
+    from watermark.mesh import load_mesh
+
+    cow = load_mesh("pymeshlab:cow")
+    cases = [(o.vertices, o.faces, cow.vertices, cow.faces) for o in (
+        apply_attack("noise_uniform", cow, seed=1, amplitude=0.002),
+        apply_attack("scale", cow, factor=1.3),
+        apply_attack("smooth_laplacian", cow, iterations=5),
+        apply_attack("subdivide_loop", cow))]
+    cases += list(degenerate_cases().values())
+    for vx, fx, vy, fy in cases:
+        for x, y in (((vx, fx), (vy, fy)), ((vy, fy), (vx, fx))):
+            out = {}
+            for compiled in (False, True):
+                monkeypatch.setattr(curvature, "COMPILED", compiled)
+                prep = prepare(*y)
+                out[compiled] = [msdm2(*x, *y), msdm2(*x, *y, prep_y=prep), msdm2(*x, *y, prep_y=prep)]
+            for numpy_run, compiled_run in zip(out[False], out[True]):
+                assert _same(numpy_run, compiled_run)
+            assert _same(out[True][0], out[True][1])
+
+
+def test_connectivity_is_reused_only_for_the_same_faces():
+    """``PreparedMesh(v, f, like=other)`` takes ``other``'s connectivity only when the faces are
+    the same array values; its edges and adjacency then equal a fresh preparation's."""
+    from bench.metrics.curvature import PreparedMesh
+
+    v, f = _sphere(2)
+    ref = PreparedMesh(v, f)
+    moved = PreparedMesh(_noisy(v, 0.01), f.copy(), like=ref)
+    assert moved.topology is ref.topology
+    fresh = PreparedMesh(_noisy(v, 0.01), f.copy())
+    for name in ("indptr", "nbr", "nbr_edge", "edge_len", "edge_beta", "slot_vec", "edge_nan"):
+        assert np.array_equal(getattr(moved, name), getattr(fresh, name)), name
+    flipped = f.copy()
+    flipped[0] = flipped[0, ::-1]
+    assert PreparedMesh(v, flipped, like=ref).topology is not ref.topology
+    assert PreparedMesh(v[:-1], f[f.max(axis=1) < len(v) - 1], like=ref).topology is not ref.topology

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .mepp2_surface import mepp2_surface
-from .msdm2_kernels import curvature_tensors
+from .msdm2_kernels import curvature_tensors, visit_order
 
 #: The neighbourhood passes run compiled (``bench.metrics.msdm2_kernels``: one centre at a time,
 #: flat memory); False runs the numpy passes over chunks of centres below, the same floats
@@ -145,6 +145,14 @@ class PreparedMesh:
         self.slot_vec = v[self.nbr] - v[t.slot_from]
         self._curv_cache: dict[float, np.ndarray] = {}
         self._aabb = None
+        self._order = None
+
+    @property
+    def visit_order(self) -> np.ndarray:
+        """The order the compiled passes visit the centres in (``msdm2_kernels.visit_order``)."""
+        if self._order is None:
+            self._order = visit_order(self.v)
+        return self._order
 
     def aabb(self):
         """libigl's AABB tree of this surface, built on first use and kept."""

@@ -75,12 +75,13 @@ def _neighbourhood(c, indptr, nbr, svec, r2, crossing, stamp, pa, po, pd2, di, d
     Fills ``pa`` / ``po`` / ``pd2`` (entered vertex, offset from the centre, squared distance;
     the centre first) and the integrated edges ``di`` (slot, a, b) / ``df`` (da2, db2, bh, ao,
     in columns 0-5), keeping only the edges that cross one of the squared radii ``crossing``
-    (all edges when it is empty). ``stamp[v] == c`` marks the entered vertices. Returns the
+    (all edges when it is empty; ascending). ``stamp[v] == c`` marks the entered vertices. Returns the
     counts and the edge buffers (grown when full)."""
     pa[0] = c
     po[0, 0] = po[0, 1] = po[0, 2] = 0.0
     pd2[0] = 0.0
     stamp[c] = c
+    n_cross = crossing.shape[0]
     n_p, n_d = 1, 0
     ls, le = 0, 1
     first = True
@@ -99,10 +100,12 @@ def _neighbourhood(c, indptr, nbr, svec, r2, crossing, stamp, pa, po, pd2, di, d
                         continue
                 b0, b1, b2 = o0 + e0, o1 + e1, o2 + e2
                 db2 = _edot(b0, b1, b2, b0, b1, b2)
-                keep = crossing.shape[0] == 0
-                for x2 in crossing:
-                    if da2 <= x2 and db2 > x2:
-                        keep = True
+                # crossing one of the (ascending) spheres: the first x2 >= da2 is below db2
+                keep = n_cross == 0
+                for j in range(n_cross):
+                    if da2 <= crossing[j]:
+                        keep = db2 > crossing[j]
+                        break
                 if keep:
                     if n_d == di.shape[0]:
                         di = _grow_int(di, n_d + 1)
@@ -124,6 +127,22 @@ def _neighbourhood(c, indptr, nbr, svec, r2, crossing, stamp, pa, po, pd2, di, d
     return n_p, n_d, di, df
 
 
+def visit_order(v):
+    """The vertices in Morton (Z-curve) order of their coordinates, 21 bits an axis: consecutive
+    centres are near each other, so their neighbourhoods share cached memory (the statistics'
+    traversal, at 5 x the curvature radius: 17 % less CPU on the Bunny; the curvature pass, at a
+    small radius, is faster in index order). Each centre's values are computed alone, so the
+    order changes no float."""
+    lo = v.min(axis=0)
+    span = float((v.max(axis=0) - lo).max()) or 1.0
+    q = np.minimum(((v - lo) / span * (1 << 21)).astype(np.int64), (1 << 21) - 1)
+    key = np.zeros(len(v), np.int64)
+    for bit in range(21):
+        for axis in range(3):
+            key |= ((q[:, axis] >> bit) & 1) << (3 * bit + axis)
+    return np.argsort(key, kind="stable")
+
+
 def _buffers(n):
     stamp = np.full(n, -1, np.int64)
     pa = np.empty(n, np.int64)
@@ -134,7 +153,7 @@ def _buffers(n):
 
 @njit(**_JIT)
 def _tensors(indptr, nbr, nbr_edge, svec, radii, edge_len, edge_beta, edge_dir, edge_nan, edge_interior,
-             stamp, pa, po, pd2, di, df):
+             order, stamp, pa, po, pd2, di, df):
     n = indptr.shape[0] - 1
     nr = radii.shape[0]
     acc = np.zeros((nr, 6, n))
@@ -142,7 +161,7 @@ def _tensors(indptr, nbr, nbr_edge, svec, radii, edge_len, edge_beta, edge_dir, 
     rmax = radii.max()
     eps = np.finfo(np.float64).eps
     none = np.empty(0)
-    for c in range(n):
+    for c in order:
         n_p, n_d, di, df = _neighbourhood(c, indptr, nbr, svec, rmax * rmax, none, stamp, pa, po, pd2, di, df)
         for k in range(n_d):
             e = nbr_edge[di[k, 0]]
@@ -180,7 +199,7 @@ def curvature_tensors(prep, radii):
     gets as NaN; the floats of ``curvature._curv_tensor_chunk`` over ``traverse_chunk``."""
     return _tensors(prep.indptr, prep.nbr, prep.nbr_edge, prep.slot_vec, np.asarray(radii, np.float64),
                     prep.edge_len, prep.edge_beta, prep.edge_dir, prep.edge_nan, prep.edge_interior,
-                    *_buffers(prep.n))
+                    np.arange(prep.n), *_buffers(prep.n))
 
 
 @njit(**_JIT)
@@ -214,7 +233,7 @@ def _local(buf, n_s):
 
 
 @njit(**_JIT)
-def _statistics(indptr, nbr, svec, hs, near, k1, k2, stamp, pa, po, pd2, di, df):
+def _statistics(indptr, nbr, svec, hs, near, k1, k2, order, stamp, pa, po, pd2, di, df):
     n = indptr.shape[0] - 1
     nl = hs.shape[0]
     h2s = np.empty(nl)
@@ -223,11 +242,16 @@ def _statistics(indptr, nbr, svec, hs, near, k1, k2, stamp, pa, po, pd2, di, df)
     rmax = hs.max()
     total = np.zeros(n)
     buf = np.empty((1024, 4))
-    for c in range(n):
+    qd2 = np.empty(n)
+    for c in order:
         n_p, n_d, di, df = _neighbourhood(c, indptr, nbr, svec, rmax * rmax, h2s, stamp, pa, po, pd2, di, df)
         if n_p + n_d > buf.shape[0]:
             buf = np.empty((2 * (n_p + n_d), 4))
         nc0, nc1, nc2 = near[c, 0], near[c, 1], near[c, 2]
+        for k in range(n_p):  # the image on Y of the entered vertices: squared distances to the centre's
+            a = pa[k]
+            q0, q1, q2 = near[a, 0] - nc0, near[a, 1] - nc1, near[a, 2] - nc2
+            qd2[k] = _edot(q0, q1, q2, q0, q1, q2)
         for lvl in range(nl):
             h, h2 = hs[lvl], h2s[lvl]
             sig = h / 2
@@ -238,10 +262,9 @@ def _statistics(indptr, nbr, svec, hs, near, k1, k2, stamp, pa, po, pd2, di, df)
                 if not pd2[k] <= h2:
                     continue
                 a = pa[k]
-                q0, q1, q2 = near[a, 0] - nc0, near[a, 1] - nc1, near[a, 2] - nc2
                 buf[n_s, 0], buf[n_s, 1] = K1[a], K2[a]
                 buf[n_s, 2] = math.exp(pd2[k] * coef)
-                buf[n_s, 3] = math.exp(_edot(q0, q1, q2, q0, q1, q2) * coef)
+                buf[n_s, 3] = math.exp(qd2[k] * coef)
                 n_s += 1
             for k in range(n_d):  # the edges leaving the sphere, clipped on it
                 da2, db2 = df[k, 0], df[k, 1]
@@ -279,9 +302,11 @@ def statistics(prep, hs, near, k1, k2):
     """Sum over the scales ``hs`` of the local values of every vertex of ``prep`` (X), with
     ``near`` its vertices' closest points on Y and ``k1`` / ``k2`` the curvature of X and of Y at
     those points per scale: the floats of ``msdm2._stats_chunk`` over ``traverse_chunk``."""
+    if list(hs) != sorted(hs):
+        raise ValueError("the scales must be ascending")
     return _statistics(prep.indptr, prep.nbr, prep.slot_vec, np.asarray(hs, np.float64),
                        np.ascontiguousarray(near, np.float64), np.ascontiguousarray(np.stack(k1)),
-                       np.ascontiguousarray(np.stack(k2)), *_buffers(prep.n))
+                       np.ascontiguousarray(np.stack(k2)), prep.visit_order, *_buffers(prep.n))
 
 
 @njit(inline="always", **_JIT)
