@@ -1,7 +1,7 @@
 """Time ``surface_distance`` (MRMS + Hausdorff) of a model against an attacked copy, per engine.
 
     /work/venv/bin/python benchmarks/bench_distance.py [model] [--attack NAME] [--param k=v ...]
-        [--repeat N] [--engines grid,igl] [--split]
+        [--repeat N] [--engines grid,igl] [--split] [--compare REV]
 
 Default model: the hole-filled Stanford Bunny (34,835 vertices) of ``../shared/models/``;
 default attack: every coordinate offset by U[-a, a], a = 0.1 % of the bounding-box diagonal,
@@ -12,6 +12,13 @@ call"); the engines run in turns (the machine's speed drifts) and must return th
 Prints every call's wall and CPU seconds, the best of each engine, the ratio to the first
 engine, and the 1-minute load average. ``IGL_NUM_THREADS=1`` in the environment times one core
 (both engines read it). ``--split`` also times the parts of one ``grid`` call.
+
+``--compare REV`` (e.g. ``main``) times instead the default engine of git revision REV's code
+against the working tree's (``benchmarks/revision.py``: a detached worktree of REV first on
+``PYTHONPATH``), in turns, each turn a fresh process that makes the same attacked copy, makes
+one untimed call (compilation, the reference's cache) and then ``--repeat`` timed calls; prints
+every turn's best wall and CPU seconds, the ratios of the best calls, and whether the two
+revisions return the same floats (every value of the returned dict).
 """
 from __future__ import annotations
 
@@ -27,6 +34,7 @@ from bench.metrics.closest_point import CellGrid
 from bench.metrics.distance import METRO_SAMPLES_PER_FACE, metro_sample_points, surface_distance
 from watermark.mesh import load_mesh
 
+ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_MODEL = (
     Path(__file__).resolve().parents[1].parent / "shared" / "models" / "bunny_holefilled_34835v_69666f_pmpdata.off"
 )
@@ -41,17 +49,7 @@ def _value(text: str):
         return text
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("model", nargs="?", default=str(DEFAULT_MODEL))
-    ap.add_argument("--attack", help="a registered attack (default: uniform noise of 0.1 %% of the diagonal)")
-    ap.add_argument("--param", action="append", default=[], metavar="K=V", help="attack parameter")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--engines", default="igl,grid", help="comma-separated, in turns (default igl,grid)")
-    ap.add_argument("--split", action="store_true", help="also time the parts of one grid call")
-    args = ap.parse_args()
-
+def _pair(args):
     mesh = load_mesh(args.model)
     if args.attack:
         from attacks import apply_attack
@@ -64,6 +62,73 @@ def main() -> None:
         a = 1e-3 * mesh.bbox_diagonal
         other = mesh.with_vertices(mesh.vertices + rng.uniform(-a, a, mesh.vertices.shape))
         what = f"noise U[-{a:.3g}, {a:.3g}]"
+    return mesh, other, what
+
+
+def child(args) -> dict:
+    """``--repeat`` timed default-engine calls with the code on ``sys.path`` (for ``--compare``)."""
+    mesh, other, _ = _pair(args)
+    first = surface_distance(mesh, other)  # compiles, caches the reference
+    walls, cpus = [], []
+    for _ in range(args.repeat):
+        t, c = time.perf_counter(), time.process_time()
+        d = surface_distance(mesh, other)
+        walls.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
+        assert d == first
+    return {"walls": walls, "cpus": cpus, "values": first, "load": os.getloadavg()[0]}
+
+
+def compare(args, argv: list[str]) -> None:
+    from revision import checkout, run_child
+
+    mesh, other, what = _pair(args)
+    print(f"{mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} faces; {what}; "
+          f"IGL_NUM_THREADS={os.environ.get('IGL_NUM_THREADS', 'unset')}; load average {os.getloadavg()[0]:.2f}")
+    spec = [a for a in argv if a != "--compare" and a != args.compare]
+    best, cpu, values = {}, {}, {}
+    with checkout(args.compare) as (tree, commit):
+        for turn in range(args.turns):
+            for label, path in ((f"{args.compare} ({commit})", tree), ("working tree", ROOT)):
+                r = run_child(__file__, spec + ["--child"], path)
+                values.setdefault(label, r["values"])
+                print(f"  turn {turn + 1}, {label}: best {min(r['walls']):.3f} s wall, {min(r['cpus']):.3f} s CPU "
+                      f"of {len(r['walls'])} calls (load {r['load']:.2f})", flush=True)
+                best[label] = min(best.get(label, np.inf), min(r["walls"]))
+                cpu[label] = min(cpu.get(label, np.inf), min(r["cpus"]))
+    (old, a), (new, b) = best.items()
+    print(f"surface_distance, {old}: {a:.3f} s; working tree: {b:.3f} s; ratio {a / b:.2f}x wall, "
+          f"{cpu[old] / cpu[new]:.2f}x CPU (best calls)")
+    same = values[old] == values[new]
+    print(f"same floats in both revisions: {'yes' if same else 'NO'} "
+          + ", ".join(f"{k}={v:.6e}" for k, v in values[new].items()))
+
+
+def main(argv=None) -> None:
+    import json
+    import sys
+
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("model", nargs="?", default=str(DEFAULT_MODEL))
+    ap.add_argument("--attack", help="a registered attack (default: uniform noise of 0.1 %% of the diagonal)")
+    ap.add_argument("--param", action="append", default=[], metavar="K=V", help="attack parameter")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--engines", default="igl,grid", help="comma-separated, in turns (default igl,grid)")
+    ap.add_argument("--split", action="store_true", help="also time the parts of one grid call")
+    ap.add_argument("--compare", metavar="REV", help="REV's code against the working tree's, in turns")
+    ap.add_argument("--turns", type=int, default=3, help="turns of each revision with --compare")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        print(json.dumps(child(args)))
+        return
+    if args.compare:
+        compare(args, argv)
+        return
+
+    mesh, other, what = _pair(args)
     engines = args.engines.split(",")
     print(f"{mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} faces; {what}; "
           f"IGL_NUM_THREADS={os.environ.get('IGL_NUM_THREADS', 'unset')}; load average {os.getloadavg()[0]:.2f}")

@@ -118,7 +118,7 @@ def compare(rev: str, model: str, calls: int, repeat: int) -> None:
         best, cpu, out = {}, {}, {}
         for i in range(repeat):
             for label, path in ((f"{rev} ({commit})", tree), ("working tree", ROOT)):
-                r = run_child(__file__, spec, path)
+                r = run_child(__file__, ["--child", json.dumps(spec)], path)
                 out.setdefault(label, r)
                 print(f"  turn {i + 1}, {label}: best {min(r['walls']):.3f} s, median "
                       f"{float(np.median(r['walls'])):.3f} s a call; CPU best {min(r['cpus']):.3f} s "

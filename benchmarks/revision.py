@@ -3,7 +3,7 @@
 ``checkout(rev)`` adds a detached worktree of ``rev`` in a temporary folder (``git worktree add
 --detach``), yields its path and short commit, and removes it again; ``env_with(path)`` is the
 environment of a child process that runs that code (``path`` first on ``PYTHONPATH``; the
-installed dependencies are the current ones). ``run_child(script, spec, path)`` runs ``script
+installed dependencies are the current ones). ``run_child(script, args, path)`` runs ``script
 --child JSON`` so and returns the JSON object its last output line holds.
 """
 from __future__ import annotations
@@ -44,9 +44,9 @@ def env_with(path: str | Path | None, extra: dict | None = None) -> dict:
     return env
 
 
-def run_child(script: str | Path, spec: dict, path: str | Path | None) -> dict:
-    proc = subprocess.run([sys.executable, str(script), "--child", json.dumps(spec)], env=env_with(path),
+def run_child(script: str | Path, args: list[str], path: str | Path | None) -> dict:
+    proc = subprocess.run([sys.executable, str(script), *args], env=env_with(path),
                           cwd=ROOT, capture_output=True, text=True)
     if proc.returncode != 0:
-        sys.exit(f"{Path(script).name} child {spec} failed:\n{proc.stderr}")
+        sys.exit(f"{Path(script).name} {' '.join(args)} failed:\n{proc.stderr}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
