@@ -347,3 +347,26 @@ def test_connectivity_is_reused_only_for_the_same_faces():
     flipped[0] = flipped[0, ::-1]
     assert PreparedMesh(v, flipped, like=ref).topology is not ref.topology
     assert PreparedMesh(v[:-1], f[f.max(axis=1) < len(v) - 1], like=ref).topology is not ref.topology
+
+
+def test_heron_weights_are_the_normalised_areas_of_the_point_triangles():
+    """MEPP2's interpolation weights: the areas of (p, x2, x3), (x1, p, x3), (x1, x2, p) with the
+    unprojected point p, normalised; checked against the same areas from cross products, and on
+    hand cases: a corner gets all the weight, the centroid a third each, a degenerate triple 1/3."""
+    from bench.metrics.msdm2_kernels import heron_weights
+
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(30, 3))
+    tri = np.array([rng.choice(30, 3, replace=False) for _ in range(200)])
+    x1, x2, x3 = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
+    p = (x1 + x2 + x3) / 3 + 0.3 * rng.normal(size=x1.shape)
+    area = lambda a, b, c: 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)  # noqa: E731
+    expect = np.stack([area(p, x2, x3), area(x1, p, x3), area(x1, x2, p)], axis=1)
+    expect /= expect.sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(heron_weights(p, v, tri), expect, rtol=1e-7, atol=1e-9)
+    corner = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    np.testing.assert_allclose(heron_weights(corner[[1]], corner, np.array([[0, 1, 2]])), [[0, 1, 0]], atol=1e-12)
+    np.testing.assert_allclose(heron_weights(corner.mean(axis=0, keepdims=True), corner, np.array([[0, 1, 2]])),
+                               [[1 / 3, 1 / 3, 1 / 3]], rtol=1e-12)
+    line = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    assert np.array_equal(heron_weights(line[[1]], line, np.array([[0, 1, 2]])), [[1 / 3, 1 / 3, 1 / 3]])

@@ -80,23 +80,7 @@ def _match(px: np.ndarray, py: PreparedMesh):
     fid = np.asarray(fid, dtype=np.int64).ravel()
     near = np.ascontiguousarray(near, dtype=np.float64)
     tri = py.f[fid]
-    if curvature.COMPILED:
-        return near, tri, heron_weights(px, py.v, tri)
-    x1, x2, x3 = py.v[tri[:, 0]], py.v[tri[:, 1]], py.v[tri[:, 2]]
-    nr = lambda d: np.sqrt(np.einsum("ij,ij->i", d, d))  # noqa: E731
-    l1, l2, l3 = nr(x3 - x2), nr(x1 - x3), nr(x1 - x2)
-    t1, t2, t3 = nr(x1 - px), nr(x2 - px), nr(x3 - px)
-    p1 = (l1 + t2 + t3) / 2
-    p2 = (t1 + l2 + t3) / 2
-    p3 = (t1 + t2 + l3) / 2
-    a1 = p1 * (p1 - l1) * (p1 - t3) * (p1 - t2)
-    a2 = p2 * (p2 - l2) * (p2 - t3) * (p2 - t1)
-    a3 = p3 * (p3 - l3) * (p3 - t1) * (p3 - t2)
-    a = np.stack([a1, a2, a3], axis=1)
-    a = np.where(a > 0, np.sqrt(np.where(a > 0, a, 0.0)), 0.0)
-    s = a.sum(axis=1)
-    w = np.where(s[:, None] > 0, a / np.where(s > 0, s, 1.0)[:, None], 1.0 / 3.0)
-    return near, tri, w
+    return near, tri, heron_weights(px, py.v, tri)
 
 
 def _local_value(cc, m, d1, d2, w1, w2):

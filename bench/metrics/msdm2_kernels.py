@@ -345,6 +345,7 @@ def _heron(p, v, tri):
 def heron_weights(p, v, tri):
     """MEPP2's interpolation weights of the points ``p`` on the faces ``tri`` of ``v``: Heron
     areas of the triangles the unprojected point makes with each edge, normalised (1/3 each when
-    all are 0); the floats of ``msdm2._match``'s numpy version (``(a0 + a1) + a2`` is numpy's sum
-    of a row of three)."""
+    all are 0). The floats of the numpy version it replaced (``np.einsum`` norms, Heron's
+    products left to right, ``(a0 + a1) + a2`` as numpy sums a row of three): the MSDM2 values
+    of ``benchmarks/bench_msdm2.py --compare`` are those of the revision before, bit for bit."""
     return _heron(np.ascontiguousarray(p, np.float64), v, np.ascontiguousarray(tri, np.int64))
