@@ -48,7 +48,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import curvature
 from .curvature import PreparedMesh, row_dot, run_chunks
+from .msdm2_kernels import heron_weights, statistics
 
 __all__ = ["msdm2", "msdm2_directed", "prepare"]
 
@@ -78,21 +80,7 @@ def _match(px: np.ndarray, py: PreparedMesh):
     fid = np.asarray(fid, dtype=np.int64).ravel()
     near = np.ascontiguousarray(near, dtype=np.float64)
     tri = py.f[fid]
-    x1, x2, x3 = py.v[tri[:, 0]], py.v[tri[:, 1]], py.v[tri[:, 2]]
-    nr = lambda d: np.sqrt(np.einsum("ij,ij->i", d, d))  # noqa: E731
-    l1, l2, l3 = nr(x3 - x2), nr(x1 - x3), nr(x1 - x2)
-    t1, t2, t3 = nr(x1 - px), nr(x2 - px), nr(x3 - px)
-    p1 = (l1 + t2 + t3) / 2
-    p2 = (t1 + l2 + t3) / 2
-    p3 = (t1 + t2 + l3) / 2
-    a1 = p1 * (p1 - l1) * (p1 - t3) * (p1 - t2)
-    a2 = p2 * (p2 - l2) * (p2 - t3) * (p2 - t1)
-    a3 = p3 * (p3 - l3) * (p3 - t1) * (p3 - t2)
-    a = np.stack([a1, a2, a3], axis=1)
-    a = np.where(a > 0, np.sqrt(np.where(a > 0, a, 0.0)), 0.0)
-    s = a.sum(axis=1)
-    w = np.where(s[:, None] > 0, a / np.where(s > 0, s, 1.0)[:, None], 1.0 / 3.0)
-    return near, tri, w
+    return near, tri, heron_weights(px, py.v, tri)
 
 
 def _local_value(cc, m, d1, d2, w1, w2):
@@ -127,15 +115,18 @@ def _directed(px: PreparedMesh, py: PreparedMesh):
     k1 = [kx[r] for r in curv_r]
     k2 = [np.einsum("ij,ij->i", ky[r][tri], wbar) for r in curv_r]
     hs = [rc * _NEIGH_FACTOR * maxdim for rc in rcs]
-    local = np.zeros(n)
-    chunks, size = px.chunks()
+    if curvature.COMPILED:
+        local = statistics(px, hs, near, k1, k2)
+    else:
+        local = np.zeros(n)
+        chunks, size = px.chunks()
 
-    def work(c0, c1, visited):
-        pc, pa, pd2, E = px.traverse_chunk(c0, c1, max(hs), visited,
-                                          crossing=[h * h for h in hs])
-        local[c0:c1] = _stats_chunk(pc, pa, pd2, E, c0, c1 - c0, near, k1, k2, hs)
+        def work(c0, c1, visited):
+            pc, pa, pd2, E = px.traverse_chunk(c0, c1, max(hs), visited,
+                                              crossing=[h * h for h in hs])
+            local[c0:c1] = _stats_chunk(pc, pa, pd2, E, c0, c1 - c0, near, k1, k2, hs)
 
-    run_chunks(work, chunks, size * n)
+        run_chunks(work, chunks, size * n)
     local /= _NB_LEVELS
     return float(np.mean(local ** 3) ** (1.0 / 3.0)), local
 
@@ -195,7 +186,7 @@ def msdm2_directed(vx, fx, vy, fy) -> tuple[float, np.ndarray]:
     per-vertex local values of X, shape ``(n_x,)``.
     """
     px = PreparedMesh(vx, fx)
-    g, local = _directed(px, PreparedMesh(vy, fy))
+    g, local = _directed(px, PreparedMesh(vy, fy, like=px))
     return g, local[:px.n_given]
 
 
@@ -218,7 +209,9 @@ def msdm2(vx, fx, vy, fy, symmetric: bool = True, prep_y: PreparedMesh | None = 
     the given vertices; ``local_x_copies`` / ``local_y_copies`` those of the vertex copies MEPP2's
     reader adds (``mepp2_surface``; usually empty): a global value is the cube mean of both.
     """
-    px, py = PreparedMesh(vx, fx), (prep_y if prep_y is not None else PreparedMesh(vy, fy))
+    # an attacked copy that moved only vertices shares the reference's connectivity
+    px = PreparedMesh(vx, fx, like=prep_y)
+    py = prep_y if prep_y is not None else PreparedMesh(vy, fy, like=px)
     if symmetric:
         # both directions need each mesh's curvature at the radii of both maxdims: one traversal
         radii = [md * rc for md in (px.maxdim, py.maxdim) for rc in _scales()]
