@@ -113,7 +113,7 @@ class PreparedMesh:
         f = t.f
         self.v = v
         self.f = f
-        self.n = n = len(v)
+        self.n = len(v)
         self.maxdim = max_bbox_side(v)
         self.indptr, self.nbr, self.nbr_edge = t.indptr, t.nbr, t.nbr_edge
         eu, ev, fa, fb, interior = t.eu, t.ev, t.fa, t.fb, t.interior
