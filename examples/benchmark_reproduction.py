@@ -299,7 +299,9 @@ def wang_targets(run: Path, dense_run: Path) -> str:
     """Issue 23: the Geometric row of Wang 2011 at several embedding distortions (``run``: labels
     ``wang2011@T``; ``dense_run``'s ``wang2011-geometric`` is the published 0.018 %), each cell and
     the mean |ours − page| of the row at each distortion."""
-    d = pd.concat([_rows(run), _rows(dense_run)[lambda x: x.method_label == "wang2011-geometric"]])
+    ours = _rows(run)
+    dense = _rows(dense_run)  # its 0.018 % row, on the same keys
+    d = pd.concat([ours, dense[(dense.method_label == "wang2011-geometric") & dense.key.isin(set(ours.key))]])
     d = d[[a != "smooth_laplacian" or json.loads(lv).get("lambda_") == 0.1 for a, lv in zip(d.attack, d.level)]]
     emb = d.groupby("method_label").embed_mrms.mean().sort_values()
     labels = list(emb.index)
