@@ -13,7 +13,8 @@
 # spectral, Wang 2011 moments (defaults of `meshmark methods`, alpha calibrated).
 # 6 methods x 5 targets x 2 models x 5 keys = 300 embeddings, 6900 cells. No attack metrics: a blind attack's
 # distortion does not depend on the method being ranked, and measuring it against every watermarked mesh was 43 % of
-# the run (issue 27's profile); configs/wang2010.yaml and configs/adversary.yaml measure it. About 2 hours on one core:
+# the run (issue 27's profile); configs/wang2010.yaml and configs/adversary.yaml measure it. About an hour on 2 cores
+# (2026-12-17: 4902 of the cells in 2512 s with --jobs 2, the rest resumed from the cell store):
 #   meshmark run configs/leaderboard.yaml && meshmark leaderboard results/leaderboard --out results/leaderboard/board
 name: leaderboard
 output: results/leaderboard
