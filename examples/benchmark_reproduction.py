@@ -206,6 +206,11 @@ def _variant(attack: str, level: str):
     return None
 
 
+def _published_column(row: str, proto: str) -> int:
+    """The index in a ``PUBLISHED`` value of a published row ("Cho I", "Cho II" or "Wang") and protocol."""
+    return {"perceptual": 0, "geometric": 2}[proto] + (row == "Wang")
+
+
 def row_means(d: pd.DataFrame, labels: dict, tool: dict) -> dict:
     """Mean |ours − page| per published row of ``d``: ``labels`` maps a row (e.g. ``("Cho I", "perceptual")``)
     to its method label; ``tool`` maps an attack to the variant read for it (``VARIANTS``), so the same run
@@ -215,8 +220,7 @@ def row_means(d: pd.DataFrame, labels: dict, tool: dict) -> dict:
     ber = d[keep].groupby(["method_label", "attack", "x"], dropna=False).ber.mean()
     out = {}
     for (row, proto), label in labels.items():
-        col = {("cho", "perceptual"): 0, ("wang", "perceptual"): 1, ("cho", "geometric"): 2,
-               ("wang", "geometric"): 3}[("wang" if row == "Wang" else "cho", proto)]
+        col = _published_column(row, proto)
         cells = {}
         for (attack, x), pub in PUBLISHED.items():
             sub = ber.loc[label] if label in ber.index.get_level_values(0) else None
@@ -279,8 +283,7 @@ def steps(run: Path, tool_run: Path, dense_run: Path) -> str:
            "| --- |" + " ---: |" * (len(columns) + 1)]
     for r, proto in rows:
         vals = [f"{c[(r, proto)][0]:.3f}" if (r, proto) in c else "–" for _, c in columns]
-        col = {("perceptual", False): 0, ("perceptual", True): 1, ("geometric", False): 2, ("geometric", True): 3}[
-            (proto, r == "Wang")]
+        col = _published_column(r, proto)
         floor = f"{noise_floor(col, 5 * 64):.3f} / {noise_floor(col, 2 * 64):.3f}"
         out.append(f"| {r}, {proto.capitalize()} | " + " | ".join(vals) + f" | {floor} |")
     # issue 23's per-cell check: Wang's smoothing and subdivision cells within 0.10 of the page

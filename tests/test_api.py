@@ -7,6 +7,7 @@ import pandas as pd
 
 import bench
 from bench.cli import main
+from bench.sweep.results import TIMING_COLUMNS
 
 CONFIG = {
     "name": "api", "seed": 2, "models": ["pymeshlab:cow"],
@@ -32,7 +33,7 @@ def test_cli_and_api_write_the_same_csv(tmp_path):
     cfg.write_text(yaml.safe_dump(CONFIG))
     assert main(["run", str(cfg), "--out", str(tmp_path / "cli"), "--quiet"]) == 0
     res = bench.run(cfg, out=tmp_path / "py")
-    drop = ["t_embed_s", "t_attack_s", "t_extract_s", "t_metrics_s"]
+    drop = list(TIMING_COLUMNS)
     a = pd.read_csv(tmp_path / "cli" / "results.csv").drop(columns=drop)
     pd.testing.assert_frame_equal(a, res.frame().drop(columns=drop))
     ran = res.stats.pop("execution")

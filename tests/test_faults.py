@@ -164,7 +164,7 @@ def test_failing_cells_in_workers_give_the_same_rows(tmp_path):
     with np.errstate(all="ignore"):
         serial = execute(plan, cfg, jobs=1, progress=False)
         parallel = execute(plan, cfg, jobs=2, progress=False)
-    timing = {"t_embed_s", "t_attack_s", "t_extract_s", "t_metrics_s"}
+    timing = set(results_mod.TIMING_COLUMNS)
     strip = [{k: v for k, v in r.items() if k not in timing} for r in serial]
     assert strip == [{k: v for k, v in r.items() if k not in timing} for r in parallel]
     _check_fault_rows(serial[:10])

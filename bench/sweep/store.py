@@ -75,6 +75,8 @@ class CellStore:
     def __init__(self, root: str | os.PathLike, columns):
         self.root = Path(root)
         self.columns = list(columns)
+        # the columns of a cell stored before LATER_COLUMNS (still the same cell, ``get``)
+        self.earlier_columns = [c for c in self.columns if c not in LATER_COLUMNS]
 
     def remove_stale_temporaries(self) -> int:
         """Delete the temporary files of writes cut short (a run killed mid-write); one run per folder."""
@@ -126,8 +128,8 @@ class CellStore:
         if not isinstance(doc, dict) or not isinstance(doc.get("rows"), list):
             return self._damaged(path, "is not a cell file")
         stored = doc.get("columns")
-        earlier = [c for c in self.columns if c not in LATER_COLUMNS]  # a cell stored before LATER_COLUMNS
-        if doc.get("format") != STORE_FORMAT or doc.get("key") != key or stored not in (self.columns, earlier):
+        if doc.get("format") != STORE_FORMAT or doc.get("key") != key or stored not in (self.columns,
+                                                                                         self.earlier_columns):
             return None  # another version's file: not damaged, just not this cell
         if doc.get("sha256") != _rows_sha256(doc["rows"]):
             return self._damaged(path, "does not match its checksum")
