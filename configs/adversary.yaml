@@ -52,9 +52,11 @@ attacks:
     calibrate: {metric: mrms, target: *damage, param: edges_removed}
   - name: remesh
     calibrate: {metric: mrms, target: *damage, param: target_edge}
+  # a second mark's and the histogram inverse's damage saturate on Cho variance (about 0.08 %), and a
+  # Wang 2011 re-embedding's jumps: such a cell is scored at the most damage up to its target (ceiling)
   - name: rewatermark
-    calibrate: {metric: mrms, target: *damage, param: gain}
+    calibrate: {metric: mrms, target: *damage, param: gain, ceiling: true}
   - name: estimate_remove
-    calibrate: {metric: mrms, target: *damage, param: gain}
+    calibrate: {metric: mrms, target: *damage, param: gain, ceiling: true}
 metrics: [mrms, hausdorff, msdm2]
 attack_metrics: [mrms]

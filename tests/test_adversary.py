@@ -286,3 +286,103 @@ def test_estimate_remove_flips_about_half_of_wang2011_bits_without_the_key(bunny
     # inside the decision radius Delta / 4: every bit holds
     quarter = apply_attack("estimate_remove", watermarked, 3, attacker=view, gain=0.25)
     assert method.extract(quarter, record).ber == 0
+
+
+# -- an attack whose damage saturates below the target: a ceiling, not a failure, when asked -------
+def _register_bounded_attacks():
+    """Two test attacks on a fixed radial displacement (0.1 % of the diagonal; the sphere's normals):
+    ``_saturating`` applies the fraction s / (1 + s) of it (its damage never passes a ceiling),
+    ``_refusing`` too but fails from s = 10 on (as a method refuses a strength out of its range),
+    ``_jump`` a tenth of it below s = 1 and all of it from s = 1 on (a target in the gap is
+    jumped over, never reached)."""
+    from attacks.registry import attack
+    from watermark.params import Param
+
+    strength = (Param("s", "float", 1.0, "strength", low=0.0, low_open=True, high=1e3),)
+
+    def displaced(mesh, fraction):
+        radial = mesh.vertices / np.linalg.norm(mesh.vertices, axis=1, keepdims=True)
+        return mesh.with_vertices(mesh.vertices + fraction * 1e-3 * mesh.bbox_diagonal * radial)
+
+    attack("_saturating", params=strength)(lambda mesh, rng, s: displaced(mesh, s / (1 + s)))
+
+    def refusing(mesh, rng, s):
+        if s >= 10:
+            raise MeshmarkError(f"strength {s} refused")
+        return displaced(mesh, s / (1 + s))
+
+    attack("_refusing", params=strength)(refusing)
+    attack("_jump", params=strength)(lambda mesh, rng, s: displaced(mesh, 1.0 if s >= 1 else 0.1))
+
+
+@pytest.fixture
+def bounded_attacks():
+    from attacks.registry import ATTACKS
+
+    _register_bounded_attacks()
+    yield
+    ATTACKS.pop("_saturating", None)
+    ATTACKS.pop("_jump", None)
+    ATTACKS.pop("_refusing", None)
+
+
+def test_a_saturating_attack_fails_its_target_unless_scored_at_its_ceiling(bounded_attacks):
+    from bench.metrics import measure
+    from bench.sweep.calibrate import calibrate_attack
+
+    sphere = _sphere(3)
+    full = measure(["mrms"], sphere, apply_attack("_saturating", sphere, 0, s=1e3))["mrms"]
+    target = 2 * full  # out of reach at any strength
+    with pytest.raises(MeshmarkError, match="did not reach 0.*closest"):
+        calibrate_attack("_saturating", sphere, 0, {}, "mrms", target, "s")
+    c = calibrate_attack("_saturating", sphere, 0, {}, "mrms", target, "s", ceiling=True)
+    # the most damaging strength tried: the top of the range, at the attack's full displacement
+    assert c.strength == pytest.approx(1e3) and c.target == target
+    assert c.reached == pytest.approx(full, rel=1e-12) and c.reached < target
+    assert c.reached == pytest.approx(measure(["mrms"], sphere, c.watermarked)["mrms"], rel=1e-12)
+    # an attack that fails above some strength: its ceiling is the most it did before failing
+    with pytest.raises(MeshmarkError, match="did not reach.*stronger than 10.* fails"):
+        calibrate_attack("_refusing", sphere, 0, {}, "mrms", target, "s")
+    c = calibrate_attack("_refusing", sphere, 0, {}, "mrms", target, "s", ceiling=True)
+    # the search closes in on the failing strength to 1 % (tolerance / 2) and stops there
+    assert 10 / 1.01 < c.strength < 10 and c.evaluations < 30
+    assert c.reached == pytest.approx(full * c.strength / (1 + c.strength) / (1e3 / 1001), rel=1e-6)
+    # a reachable target is unaffected by ceiling: the search lands within 2 %
+    c = calibrate_attack("_saturating", sphere, 0, {}, "mrms", full / 2, "s", ceiling=True)
+    assert abs(c.reached / (full / 2) - 1) <= 0.02 and c.strength == pytest.approx(1.0, rel=0.1)
+    # a target the damage jumps over: an error, or with ceiling the damage just before the jump
+    low = measure(["mrms"], sphere, apply_attack("_jump", sphere, 0, s=0.5))["mrms"]
+    with pytest.raises(MeshmarkError, match="did not reach"):
+        calibrate_attack("_jump", sphere, 0, {}, "mrms", (low * full) ** 0.5, "s")
+    c = calibrate_attack("_jump", sphere, 0, {}, "mrms", (low * full) ** 0.5, "s", ceiling=True)
+    assert c.reached == low and 0.99 < c.strength < 1
+
+
+def test_a_sweep_scores_a_saturated_attack_at_its_ceiling_and_the_table_counts_it(bounded_attacks, tmp_path):
+    import pandas as pd
+    import trimesh
+
+    from bench.metrics import measure
+
+    sphere = _sphere(3)  # made an ellipsoid: Cho 2007 cannot bin a sphere's constant vertex norms
+    ellipsoid = sphere.with_vertices(sphere.vertices * [1.0, 0.8, 0.6])
+    trimesh.Trimesh(ellipsoid.vertices, ellipsoid.faces, process=False).export(tmp_path / "ellipsoid.ply")
+    full = measure(["mrms"], ellipsoid, apply_attack("_saturating", ellipsoid, 0, s=1e3))["mrms"]
+    config = {"name": "ceiling", "models": [str(tmp_path / "ellipsoid.ply")], "seed": 3,
+              "methods": [{"name": "cho2007_mean", "params": {"n_bits": 8}}], "keys": 1,
+              "attacks": [{"name": "_saturating", "calibrate": {"metric": "mrms", "target": [full / 4, 3 * full],
+                                                               "ceiling": True}}],
+              "metrics": ["mrms"], "attack_metrics": ["mrms"], "plots": False}
+    df = bench.run_sweep(config, out=tmp_path / "run", jobs=1)
+    assert (df["status"] == "ok").all(), df["error"].dropna().tolist()
+    reached = df["attack_calib_reached"] / df["attack_calib_target"]
+    assert abs(reached.iloc[0] - 1) <= 0.02 and reached.iloc[1] < 0.4  # the second at the ceiling
+    np.testing.assert_allclose(df["attack_calib_reached"], df["attack_mrms"], rtol=1e-12)
+    table = pd.read_csv(tmp_path / "run" / "equal_damage.csv")
+    assert list(table["cells at ceiling"]) == [0, 1]
+    # without ceiling the unreachable cell is an error row naming the search, the other is unchanged
+    config["attacks"][0]["calibrate"]["ceiling"] = False
+    df2 = bench.run_sweep(config, out=tmp_path / "run2", jobs=1)
+    assert list(df2["status"]) == ["ok", "error"]
+    assert "did not reach" in df2["error"].iloc[1]
+    assert df2["ber"].iloc[0] == df["ber"].iloc[0]

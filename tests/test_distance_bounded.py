@@ -92,6 +92,23 @@ def test_attacked_pairs_bit_identical(name, params, sphere):
             assert gave_up["fwd"] > 0 and gave_up["bwd"] > 0
 
 
+@pytest.mark.parametrize("name,params", [("noise_uniform", {"amplitude": 0.003}), ("subdivide_midpoint", {}),
+                                         ("translate", {"offset": [0.3, 0.0, 0.0]})])
+def test_a_chunked_budget_gives_the_whole_budgets_floats(name, params, monkeypatch):
+    """A budget above ``SAMPLE_CHUNK`` is sampled and measured a chunk at a time in both
+    directions, and the reference keeps nothing of it: the very values of libigl on the whole
+    arrays (far samples, handed to the trees, included)."""
+    from attacks import apply_attack
+
+    cow = load_mesh("pymeshlab:cow")
+    attacked = apply_attack(name, cow, seed=5, **params)
+    expected = surface_distance(cow, attacked, engine="igl")
+    monkeypatch.setattr(D, "SAMPLE_CHUNK", 20_000)  # the cow's 58 k (116 k subdivided) samples in chunks
+    fresh = load_mesh("pymeshlab:cow")
+    assert surface_distance(fresh, attacked) == expected
+    assert not [k for k in fresh.__dict__.get("_topology_cache", {}) if k[0] in ("metro_samples", "metro_order")]
+
+
 def test_far_samples_are_handed_to_the_tree_and_near_ones_are_not(sphere):
     moved = sphere.with_vertices(sphere.vertices + [10.0, 0.0, 0.0])
     pts = metro_sample_points(sphere, 10 * sphere.n_faces)
@@ -219,11 +236,22 @@ def test_compiled_sampling_is_the_numpy_sampling(model):
     step = np.arange(len(owner)) - np.repeat(np.cumsum(counts) - counts, counts) + 1
     edge_ref = p0[owner] + (p1 - p0)[owner] / (counts[owner] + 1)[:, None] * step[:, None]
     budget -= len(referenced) + len(edge_ref)
-    face_ref = D._similar_triangle_samples_py(v[mesh.faces], mesh.face_areas * (budget / area))
+    nodes = D._face_grid_nodes_py(mesh.face_areas * (budget / area))
+    used = np.flatnonzero(nodes > 0)
+    face_ref = D._similar_triangle_samples_py(v[mesh.faces], nodes, used[np.argsort(nodes[used], kind="stable")])
+    assert np.array_equal(nodes, D._face_grid_nodes(mesh.face_areas * (budget / area)))
     expected = np.concatenate([v[referenced], edge_ref, face_ref])
     got = metro_sample_points(mesh, n_target)
     assert got.shape == expected.shape
     assert np.array_equal(got, expected)
+    # in chunks: the same floats in the same order, no chunk much past its size (an edge or a
+    # face is never split: at most one item's points over)
+    sampling = D.MetroSamples(mesh, n_target)
+    assert len(sampling) == len(expected)
+    chunks = list(sampling.chunks(10_000))
+    assert np.array_equal(np.concatenate(chunks), expected)
+    assert max(map(len, chunks)) <= 10_000 + counts.max() + (nodes.max() - 3) * (nodes.max() - 2) // 2
+    assert len(chunks) >= len(expected) // 10_000
 
 
 def test_unknown_engine_is_an_error(sphere):

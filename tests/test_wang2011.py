@@ -91,6 +91,36 @@ def test_cell_moments_add_up_to_the_volume(cow):
         assert cylinder_cells.cell_moments(u, cow.faces, cells, f0.sign).sum() == pytest.approx(1.0, abs=1e-12)
 
 
+@pytest.mark.parametrize("n_theta,n_z,quadrature,z_range", [(16, 8, 0, "extent"), (16, 8, 2, "moments"),
+                                                         (7, 1, 1, "fixed"), (5, 2, 0, "moments")])
+def test_compiled_soft_totals_are_the_numpy_bincount(cow, n_theta, n_z, quadrature, z_range):
+    """The soft assignment's compiled accumulation (``Cells.add_totals``) gives the floats of the
+    numpy formula it replaces, bit for bit: ``np.bincount`` of the cells and weights of
+    ``Cells.assignment`` times each face's value, and two calls on one total (the Jacobian's
+    after and before) the ``bincount`` of both lists concatenated. Also with the end slices
+    clamped (``moments``/``fixed`` ranges leave vertices beyond them) and a single slice."""
+    f0 = volume_moments.normalise(cow.vertices, cow.faces, "major")
+    u = f0.to_frame(cow.vertices)
+    cells = cylinder_cells.cut_cells(u, cow.faces, n_theta, n_z, "sine", "soft", quadrature, z_range, 1.5, 0.3)
+    corners = u[cow.faces]
+    rng = np.random.default_rng(n_theta + n_z)
+    value = rng.normal(size=len(corners))
+    idx, wgt = cells.assignment(corners)
+    expected = np.bincount(idx.ravel(), weights=(wgt * value[:, None]).ravel(), minlength=cells.n_cells)
+    got = cells.add_totals(np.zeros(cells.n_cells), corners, value)
+    assert np.array_equal(got, expected)
+    moved = corners * [1.01, 0.99, 1.0]
+    idx1, wgt1 = cells.assignment(moved)
+    both = np.bincount(np.r_[idx1.ravel(), idx.ravel()], weights=np.r_[(wgt1 * value[:, None]).ravel(),
+                       (wgt * -value[:, None]).ravel()], minlength=cells.n_cells)
+    assert np.array_equal(cells.add_totals(cells.add_totals(np.zeros(cells.n_cells), moved, value), corners, -value),
+                          both)
+    assert np.array_equal(cylinder_cells.cell_moments(u, cow.faces, cells, f0.sign),
+                          np.bincount(idx.ravel(), weights=(wgt * (f0.sign * volume_moments.triple_product(
+                              corners[:, 0], corners[:, 1], corners[:, 2]) / 6.0)[:, None]).ravel(),
+                              minlength=cells.n_cells))
+
+
 def test_record_is_small_json_and_complete(marked):
     mesh, _, rec = marked("cow")
     text = json.dumps(rec)

@@ -55,13 +55,36 @@ class Cells:
             return cc, np.full(cc.shape, 1.0 / 3.0)
         if self.assign == "centroid":
             return self.locate(corners.mean(axis=1))[0][:, None], np.ones((len(corners), 1))
+        idx, wgt = self._bilinear(self._sample_points(corners))
+        k, n_s = len(corners), len(self.samples[0])
+        return idx.reshape(k, 4 * n_s), wgt.reshape(k, 4 * n_s) / n_s
+
+    def add_totals(self, out: np.ndarray, corners: np.ndarray, face_value: np.ndarray,
+                   f_idx: np.ndarray | None = None) -> np.ndarray:
+        """``out`` (n_cells,) plus every face's ``face_value`` spread over the cells as
+        :meth:`assignment` spreads it (``f_idx`` as there), each weight x value added to ``out`` in
+        turn: ``np.bincount`` of the assignment's cells bit for bit when ``out`` starts at zero, and
+        two calls on one ``out`` add as one ``bincount`` of both lists concatenated. The soft assignment runs compiled
+        (``watermark.cylinder_kernels``), without the (points, 4) temporaries; the others through
+        numpy."""
+        if self.assign != "soft":
+            idx, wgt = self.assignment(corners, f_idx)
+            np.add.at(out, idx.ravel(), (wgt * face_value[:, None]).ravel())  # in order, as bincount adds
+            return out
+        from .cylinder_kernels import soft_accumulate
+
+        g = self._sample_points(corners)
+        soft_accumulate(out, np.arctan2(g[:, 1], g[:, 0]), np.ascontiguousarray(g[:, 2]),
+                        np.ascontiguousarray(face_value, dtype=np.float64), len(self.samples[0]),
+                        self.n_theta, self.n_z, float(self.lo), float(self.width))
+        return out
+
+    def _sample_points(self, corners: np.ndarray) -> np.ndarray:
+        """(k n_s, 3) the sample points of faces with corner positions ``corners``, face by face."""
         a, b = self.samples
         c0 = corners[:, 0]
-        g = (c0[:, None, :] + a[None, :, None] * (corners[:, 1] - c0)[:, None, :]
-             + b[None, :, None] * (corners[:, 2] - c0)[:, None, :]).reshape(-1, 3)
-        idx, wgt = self._bilinear(g)
-        k, n_s = len(corners), len(a)
-        return idx.reshape(k, 4 * n_s), wgt.reshape(k, 4 * n_s) / n_s
+        return (c0[:, None, :] + a[None, :, None] * (corners[:, 1] - c0)[:, None, :]
+                + b[None, :, None] * (corners[:, 2] - c0)[:, None, :]).reshape(-1, 3)
 
     def _bilinear(self, g: np.ndarray):
         """The 4 cells around each point and its bilinear weights about their centres."""
@@ -143,5 +166,4 @@ def cell_moments(u: np.ndarray, faces: np.ndarray, cells: Cells, sign: float) ->
     """(n_cells,) zero-order moment of every cell: signed tetrahedron volumes of its faces (R4)."""
     corners = u[faces]
     vol = sign * triple_product(corners[:, 0], corners[:, 1], corners[:, 2]) / 6.0
-    idx, wgt = cells.assignment(corners)
-    return np.bincount(idx.ravel(), weights=(wgt * vol[:, None]).ravel(), minlength=cells.n_cells)
+    return cells.add_totals(np.zeros(cells.n_cells), corners, vol)

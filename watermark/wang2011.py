@@ -164,8 +164,7 @@ class Wang2011(Method):
 
     @staticmethod
     def face_counts(cells: Cells, u: np.ndarray, faces: np.ndarray) -> np.ndarray:
-        idx, wgt = cells.assignment(u[faces])
-        return np.bincount(idx.ravel(), weights=wgt.ravel(), minlength=cells.n_cells)
+        return cells.add_totals(np.zeros(cells.n_cells), u[faces], np.ones(len(faces)))
 
     def effective_dithers(self, key: int, p: dict, offsets) -> np.ndarray:
         """d_j: the key dither (``dither: key``), or the key dither plus the original moment's
@@ -247,11 +246,10 @@ class Wang2011(Method):
             x1[..., 1] *= factor
             t0, t1 = face_terms(x0, with_globals, hold_zz), face_terms(x1, with_globals, hold_zz)
             d = frame.sign * (t1 - t0)
-            c0, w0 = cells.assignment(x0, fj)
-            c1, w1 = cells.assignment(x1, fj)
-            after = (w1 * frame.sign * t1[:, :1]).ravel()
-            before = (w0 * frame.sign * t0[:, :1]).ravel()
-            col = np.bincount(np.r_[c1.ravel(), c0.ravel()], weights=np.r_[after, -before], minlength=cells.n_cells)
+            # the moved faces' terms after, then minus before (the signs are +-1: the same floats
+            # as weight x sign x term in either order)
+            col = cells.add_totals(np.zeros(cells.n_cells), x1, frame.sign * t1[:, 0], fj)
+            col = cells.add_totals(col, x0, -(frame.sign * t0[:, 0]), fj)
             jac[:len(read), j] = col[read]
             if with_globals:
                 jac[len(read):, j] = d[:, 1:].sum(axis=0)

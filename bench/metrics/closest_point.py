@@ -58,7 +58,7 @@ class CellGrid:
     the memory and a longer build; used for the cached reference), else listings are face ids."""
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, inline: bool = False):
-        c0, c1, c2, flo, fhi = _face_boxes(vertices, faces)
+        tri, flo, fhi = _face_boxes(vertices, faces)
         self.origin = flo.min(axis=0)
         extent = fhi.max(axis=0) - self.origin
         m = len(faces)
@@ -67,15 +67,16 @@ class CellGrid:
             h = float(extent.max()) or 1.0
         while True:
             dims = np.floor(extent / h).astype(np.int64) + 1
-            lo = np.clip(np.floor((flo - self.origin) / h - 1e-6), 0, dims - 1).astype(np.int64)
-            hi = np.clip(np.floor((fhi - self.origin) / h + 1e-6), 0, dims - 1).astype(np.int64)
-            listings = int(np.prod(hi - lo + 1, axis=1).sum())
+            index = np.int32 if dims.max() < 2**31 else np.int64  # cell indices per axis: half the memory
+            lo = np.clip(np.floor((flo - self.origin) / h - 1e-6), 0, dims - 1).astype(index)
+            hi = np.clip(np.floor((fhi - self.origin) / h + 1e-6), 0, dims - 1).astype(index)
+            listings = int(np.prod((hi - lo + 1).astype(np.int64), axis=1).sum())
             if np.prod(dims.astype(np.float64)) <= max(CELLS_PER_FACE * m, 4096) and listings <= 32 * m + 4096:
                 break
             h *= 1.5
         self.h, self.dims = h, dims
         self.start, entry_face = fill_cells(lo, hi, dims)
-        tri = np.concatenate([c0, c1, c2], axis=1)  # (m, 9): a, b, c
+        del lo, hi
         if inline:  # each listing carries its face's box and corners: a cell's candidates are contiguous
             self.ids = np.arange(len(entry_face), dtype=np.int64)
             self.lo, self.hi, self.tri = flo[entry_face], fhi[entry_face], tri[entry_face]
@@ -104,9 +105,10 @@ class CellGrid:
 
 
 def _face_boxes(v: np.ndarray, faces: np.ndarray):
-    """Every face's corners (three (m, 3) arrays) and bounding box (lower, upper corners)."""
-    c0, c1, c2 = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
-    return c0, c1, c2, np.minimum(np.minimum(c0, c1), c2), np.maximum(np.maximum(c0, c1), c2)
+    """Every face's corners ((m, 9): a, b, c) and bounding box (lower, upper corners)."""
+    tri = v[faces].reshape(len(faces), 9)
+    c0, c1, c2 = tri[:, 0:3], tri[:, 3:6], tri[:, 6:9]
+    return tri, np.minimum(np.minimum(c0, c1), c2), np.maximum(np.maximum(c0, c1), c2)
 
 
 def _slack(flo: np.ndarray, fhi: np.ndarray) -> float:
@@ -124,11 +126,11 @@ class FaceTree:
     query visits the nodes whose box is within its bound, the nearer child first."""
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray):
-        c0, c1, c2, flo, fhi = _face_boxes(np.ascontiguousarray(vertices, dtype=np.float64), faces)
+        tri, flo, fhi = _face_boxes(np.ascontiguousarray(vertices, dtype=np.float64), faces)
         centroid = (flo + fhi) * 0.5
         self.node_lo, self.node_hi, self.left, self.first, self.count, perm = build_tree(flo, fhi, centroid, TREE_LEAF)
         self.lo, self.hi = flo[perm], fhi[perm]
-        self.tri = np.concatenate([c0, c1, c2], axis=1)[perm]  # (m, 9): a, b, c, in tree order
+        self.tri = tri[perm]  # (m, 9): a, b, c, in tree order
         self.slack = _slack(flo, fhi)
 
     @property

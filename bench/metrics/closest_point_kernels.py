@@ -81,24 +81,29 @@ if njit is not None:
 
     @njit(**_JIT)
     def fill_cells(lo, hi, dims):
-        """CSR of cells -> faces: ``start`` (cells + 1) and the face of every listing."""
+        """CSR of cells -> faces: ``start`` (cells + 1) and the face of every listing, faces in
+        increasing order within a cell. One array of cells + 1: the counts, summed in place into
+        the cells' ends, then moved down to their starts as the faces are placed from the last."""
         ny, nz = dims[1], dims[2]
-        counts = np.zeros(dims[0] * ny * nz + 1, np.int64)
+        n_cells = dims[0] * ny * nz
+        start = np.zeros(n_cells + 1, np.int64)
         for f in range(lo.shape[0]):
             for x in range(lo[f, 0], hi[f, 0] + 1):
                 for y in range(lo[f, 1], hi[f, 1] + 1):
                     for z in range(lo[f, 2], hi[f, 2] + 1):
-                        counts[(x * ny + y) * nz + z + 1] += 1
-        start = np.cumsum(counts)
-        fill = start[:-1].copy()
-        entry = np.empty(start[-1], np.int64)
-        for f in range(lo.shape[0]):
+                        start[(x * ny + y) * nz + z] += 1
+        total = 0
+        for c in range(n_cells + 1):  # start[c]: the end of cell c; start[n_cells]: every listing
+            total += start[c]
+            start[c] = total
+        entry = np.empty(total, np.int64)
+        for f in range(lo.shape[0] - 1, -1, -1):
             for x in range(lo[f, 0], hi[f, 0] + 1):
                 for y in range(lo[f, 1], hi[f, 1] + 1):
                     for z in range(lo[f, 2], hi[f, 2] + 1):
                         c = (x * ny + y) * nz + z
-                        entry[fill[c]] = f
-                        fill[c] += 1
+                        start[c] -= 1
+                        entry[start[c]] = f
         return start, entry
 
     @njit(inline="always", **_JIT)

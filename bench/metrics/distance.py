@@ -66,6 +66,13 @@ from .closest_point import CellGrid, FaceTree, njit  # njit is None without numb
 
 #: Metro's default density: the sample budget is this many times the larger face count.
 METRO_SAMPLES_PER_FACE = 10.0
+#: A direction with more samples than this is sampled, ordered and measured this many at a time
+#: (the same floats: a sample's distance does not depend on the others measured with it).
+SAMPLE_CHUNK = 2_000_000
+#: The reference's grid lists each face's box and corners inline in every cell up to this many
+#: faces (faster queries on the Bunny); above, where the grid outgrows the caches anyway, face ids:
+#: on the 2 M-face torus 328 MiB against 716 MiB, the same query time (1.9-2.2 s a million samples).
+INLINE_GRID_FACES = 500_000
 ENGINES = ("grid", "igl", "pymeshlab")
 
 
@@ -94,16 +101,12 @@ def surface_distance(original: Mesh, other: Mesh, samples_per_face: float = METR
         fwd = bwd = {"rms": 0.0, "max": 0.0, "mean": 0.0}
     else:
         n_target = int(samples_per_face * max(original.n_faces, other.n_faces))
-        if engine == "pymeshlab":
-            measure = _two_way_distances
-        elif engine == "igl" or njit is None:
-            measure = _two_way_distances_igl
+        if engine == "grid" and njit is not None:
+            fwd, bwd = _two_way_distances_grid(original, other, n_target)
         else:
-            measure = _two_way_distances_grid
-        # the reference's samples, kept with it: every cell of a group measures against the same mesh
-        samples = cached(original, ("metro_samples", n_target), lambda: metro_sample_points(original, n_target),
-                         freeze=_read_only)
-        fwd, bwd = measure(original, other, samples, metro_sample_points(other, n_target))
+            measure = _two_way_distances if engine == "pymeshlab" else _two_way_distances_igl
+            fwd, bwd = measure(original, other, _reference_samples(original, n_target),
+                               metro_sample_points(other, n_target))
     out = {
         "mrms": max(fwd["rms"], bwd["rms"]) / diag,
         "hausdorff": max(fwd["max"], bwd["max"]) / diag,
@@ -120,27 +123,84 @@ def surface_distance(original: Mesh, other: Mesh, samples_per_face: float = METR
 
 def metro_sample_points(mesh: Mesh, n_target: int) -> np.ndarray:
     """(s, 3) sample points of ``mesh``'s surface: Metro's default sampling for ``n_target``."""
-    v = mesh.vertices
-    referenced = np.flatnonzero(np.bincount(mesh.faces.ravel(), minlength=mesh.n_vertices))  # index order
-    parts = [v[referenced]]
-    n_vert = len(referenced)
-    area = float(mesh.face_areas.sum())
-    budget = n_target - n_vert
-    if budget > 0 and area > 0:
-        edge_points = _edge_samples(v, mesh.edges_unique, math.sqrt(budget / area))
-        parts.append(edge_points)
-        # Metro's running count includes the vertex samples again (see the module docstring)
-        budget -= n_vert + len(edge_points)
-        if budget > 0:
-            parts.append(_similar_triangle_samples(v, mesh.faces, mesh.face_areas * (budget / area)))
-    return np.concatenate(parts)
+    return MetroSamples(mesh, n_target).points()
 
 
-def _edge_samples(v: np.ndarray, edges: np.ndarray, per_length: float) -> np.ndarray:
-    """Evenly spaced interior points on each edge, ``per_length`` a unit length, carried over."""
+class MetroSamples:
+    """Metro's default sampling of ``mesh`` for ``n_target`` samples, made on demand.
+
+    The constructor computes only what Metro's carries need for the whole mesh (the samples per
+    edge and the grid size per face, 8-16 bytes an edge or face); ``points()`` makes the (s, 3)
+    array, ``chunks()`` the same points in the same order as consecutive arrays of about
+    ``chunk`` points. Every point is computed on its own, so a chunk holds the very floats of the
+    whole array, and a chunked direction needs a chunk of memory, not 24 bytes a sample (1.9 GB
+    for the 80 M samples of a subdivided million-vertex mesh)."""
+
+    def __init__(self, mesh: Mesh, n_target: int):
+        self.mesh = mesh
+        self.referenced = np.flatnonzero(np.bincount(mesh.faces.ravel(), minlength=mesh.n_vertices))  # index order
+        n_vert = len(self.referenced)
+        self.edge_counts = self.face_nodes = self.face_order = None
+        area = float(mesh.face_areas.sum())
+        budget = n_target - n_vert
+        total = n_vert
+        if budget > 0 and area > 0:
+            self.edge_counts = _edge_counts(mesh.vertices, mesh.edges_unique, math.sqrt(budget / area))
+            total += int(self.edge_counts.sum())
+            # Metro's running count includes the vertex samples again (see the module docstring)
+            budget -= n_vert + int(self.edge_counts.sum())
+            if budget > 0:
+                self.face_nodes, self.face_order = _face_grid(mesh.face_areas * (budget / area))
+                k = self.face_nodes[self.face_order]
+                self.face_counts = (k - 3) * (k - 2) // 2
+                total += int(self.face_counts.sum())
+        self.total = total
+
+    def __len__(self) -> int:
+        return self.total
+
+    def points(self) -> np.ndarray:
+        parts = list(self.chunks(None))
+        return np.concatenate(parts) if parts else np.empty((0, 3))
+
+    def chunks(self, chunk: int | None = SAMPLE_CHUNK):
+        """The points as consecutive arrays of about ``chunk`` points (an edge's or a face's points
+        are never split); ``None``: one array per kind (vertices, edges, faces)."""
+        v, mesh = self.mesh.vertices, self.mesh
+        yield from _pieces(lambda a, b: v[self.referenced[a:b]], np.ones(len(self.referenced), np.int64), chunk)
+        if self.edge_counts is not None:
+            edges, counts = mesh.edges_unique, self.edge_counts
+            yield from _pieces(lambda a, b: _edge_samples(v, edges[a:b], counts[a:b]), counts, chunk)
+        if self.face_nodes is not None:
+            nodes, order = self.face_nodes, self.face_order
+            yield from _pieces(lambda a, b: _similar_triangle_samples(v, mesh.faces, nodes, order[a:b]),
+                               self.face_counts, chunk)
+
+
+def _pieces(make, counts: np.ndarray, chunk: int | None):
+    """``make(a, b)`` for consecutive ranges [a, b) of items whose ``counts`` add up to about
+    ``chunk`` points each (an item is never split; ``chunk=None``: one range)."""
+    if len(counts) == 0:
+        return
+    if chunk is None:
+        yield make(0, len(counts))
+        return
+    ends = np.searchsorted(np.cumsum(counts), np.arange(chunk, int(counts.sum()), chunk), side="left") + 1
+    cuts = np.unique(np.r_[0, np.minimum(ends, len(counts)), len(counts)])
+    for a, b in zip(cuts[:-1].tolist(), cuts[1:].tolist()):
+        if counts[a:b].any():
+            yield make(a, b)
+
+
+def _edge_counts(v: np.ndarray, edges: np.ndarray, per_length: float) -> np.ndarray:
+    """Interior samples of each edge at ``per_length`` a unit length, the fraction carried over."""
+    owed = np.cumsum(np.linalg.norm(v[edges[:, 1]] - v[edges[:, 0]], axis=1) * per_length)
+    return np.diff(np.floor(owed), prepend=0.0).astype(np.int64)  # carry: floor of the running sum
+
+
+def _edge_samples(v: np.ndarray, edges: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """``counts[e]`` evenly spaced interior points on each edge e."""
     p0, p1 = v[edges[:, 0]], v[edges[:, 1]]
-    owed = np.cumsum(np.linalg.norm(p1 - p0, axis=1) * per_length)
-    counts = np.diff(np.floor(owed), prepend=0.0).astype(np.int64)  # carry: floor of the running sum
     if njit is None:  # pragma: no cover - numba is a dependency
         owner = np.repeat(np.arange(len(edges)), counts)
         step = np.arange(len(owner)) - np.repeat(np.cumsum(counts) - counts, counts) + 1  # 1..count
@@ -148,27 +208,28 @@ def _edge_samples(v: np.ndarray, edges: np.ndarray, per_length: float) -> np.nda
     return _edge_points(p0, p1, counts)
 
 
-def _similar_triangle_samples(v: np.ndarray, faces: np.ndarray, owed: np.ndarray) -> np.ndarray:
-    """Metro's "similar triangles" face sampling; ``owed`` = expected samples per face.
+def _face_grid(owed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Metro's "similar triangles" face sampling, ``owed`` = expected samples per face: the grid
+    nodes per side of every face and the order its points come in (by grid size ``k``, ascending,
+    then face index). The carry depends on how many points each face really got (a triangular
+    number <= owed), so the recurrence runs face by face (compiled)."""
+    owed = np.ascontiguousarray(owed, dtype=np.float64)
+    nodes = _face_grid_nodes(owed) if njit is not None else _face_grid_nodes_py(owed)
+    used = np.flatnonzero(nodes > 0)
+    return nodes, used[np.argsort(nodes[used], kind="stable")]
 
-    The carry depends on how many points each face really got (a triangular number <= owed),
-    so the recurrence runs face by face (compiled). Points are grouped by grid size ``k``
-    (ascending), faces in index order within a group, nodes ``(i, j)`` row by row, each
-    ``c0 + i (c1 - c0) / (k - 1) + j (c2 - c0) / (k - 1)``."""
+
+def _similar_triangle_samples(v: np.ndarray, faces: np.ndarray, nodes: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """The interior grid nodes of the faces ``order`` (:func:`_face_grid`), face after face, nodes
+    ``(i, j)`` row by row, each ``c0 + i (c1 - c0) / (k - 1) + j (c2 - c0) / (k - 1)``."""
     if njit is None:  # pragma: no cover - numba is a dependency
-        return _similar_triangle_samples_py(v[faces], owed)
-    nodes = _face_grid_nodes(np.ascontiguousarray(owed, dtype=np.float64))
-    used = nodes > 0
-    if not used.any():
-        return np.empty((0, 3))
-    ks = nodes[used]
-    order = np.flatnonzero(used)[np.argsort(ks, kind="stable")]  # by k, then face index
-    return _face_points(v, faces, order, nodes)
+        return _similar_triangle_samples_py(v[faces], nodes, order)
+    return _face_points(v, faces, np.ascontiguousarray(order, dtype=np.int64), nodes)
 
 
-def _similar_triangle_samples_py(corners: np.ndarray, owed: np.ndarray) -> np.ndarray:
-    """The numpy/Python version of :func:`_similar_triangle_samples` (``corners`` (m, 3, 3)): the
-    path without numba, and the reference the compiled one is tested against."""
+def _face_grid_nodes_py(owed: np.ndarray) -> np.ndarray:
+    """The Python version of the compiled ``_face_grid_nodes`` (the path without numba, and the
+    reference the compiled one is tested against)."""
     nodes = np.zeros(len(owed), dtype=np.int64)  # grid nodes per side, 0 = no samples
     carry = 0.0
     for i, x in enumerate(owed.tolist()):
@@ -177,10 +238,18 @@ def _similar_triangle_samples_py(corners: np.ndarray, owed: np.ndarray) -> np.nd
             k = int((math.sqrt(1.0 + 8.0 * int(carry)) + 5.0) / 2.0)
             nodes[i] = k
             carry -= (k - 3) * (k - 2) // 2
+    return nodes
+
+
+def _similar_triangle_samples_py(corners: np.ndarray, nodes: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """The numpy version of :func:`_similar_triangle_samples` (``corners`` (m, 3, 3)): the path
+    without numba, and the reference the compiled one is tested against. ``order`` is sorted by
+    grid size, so each run of one size is one vectorised block."""
     parts = []
-    for k in np.unique(nodes[nodes > 0]).tolist():
+    ks = nodes[order]
+    for k in np.unique(ks).tolist():
         ij = np.array([(i, j) for i in range(1, k - 1) for j in range(1, k - 1 - i)], dtype=np.float64)
-        c = corners[nodes == k]
+        c = corners[order[ks == k]]
         d1 = (c[:, 1] - c[:, 0]) / (k - 1)
         d2 = (c[:, 2] - c[:, 0]) / (k - 1)
         pts = c[:, None, 0] + ij[None, :, 0, None] * d1[:, None] + ij[None, :, 1, None] * d2[:, None]
@@ -220,16 +289,25 @@ def _two_way_distances_igl(a: Mesh, b: Mesh, samples_a: np.ndarray, samples_b: n
     return _stats(fwd), _stats(bwd)
 
 
+def _reference_samples(mesh: Mesh, n_target: int) -> np.ndarray:
+    """The reference's samples, kept with it: every cell of a group measures against the same mesh."""
+    return cached(mesh, ("metro_samples", n_target), lambda: metro_sample_points(mesh, n_target), freeze=_read_only)
+
+
 def _stats(d2: np.ndarray) -> dict:
-    d = np.sqrt(np.maximum(d2, 0.0))
-    return {"rms": float(np.sqrt(np.mean(d2))), "max": float(d.max()), "mean": float(d.mean())}
+    """RMS, max and mean distance of squared distances ``d2`` (overwritten with the distances)."""
+    rms = float(np.sqrt(np.mean(d2)))
+    d = np.sqrt(np.maximum(d2, 0.0, out=d2), out=d2)
+    return {"rms": rms, "max": float(d.max()), "mean": float(d.mean())}
 
 
 # -- engine "grid": bounded search over a cell grid, then a tree (bench.metrics.closest_point) ----
 
 
 def _grid(mesh: Mesh) -> CellGrid:
-    return cached(mesh, "metro_grid", lambda: CellGrid(mesh.vertices, mesh.faces, inline=True), freeze=lambda g: g)
+    """The reference's grid, cached with it: with inline listings up to ``INLINE_GRID_FACES``."""
+    inline = mesh.n_faces <= INLINE_GRID_FACES
+    return cached(mesh, "metro_grid", lambda: CellGrid(mesh.vertices, mesh.faces, inline=inline), freeze=lambda g: g)
 
 
 def _sample_order(mesh: Mesh, samples: np.ndarray, grid: CellGrid) -> np.ndarray:
@@ -255,15 +333,43 @@ def _exact_squared_distances(grid: CellGrid, target: Mesh, points: np.ndarray, o
     return d2
 
 
-def _two_way_distances_grid(a: Mesh, b: Mesh, samples_a: np.ndarray, samples_b: np.ndarray) -> tuple[dict, dict]:
+def _two_way_distances_grid(a: Mesh, b: Mesh, n_target: int) -> tuple[dict, dict]:
     """As :func:`_two_way_distances_igl` (the same floats), by the bounded grid search.
 
-    ``a``'s grid, its face tree (built only if some sample needs it) and the cell order of its
-    samples are cached with ``a``; ``b``'s grid (and tree, if needed) are built per call."""
+    ``a``'s grid and face tree (built only if some sample needs it) are cached with ``a``, and so
+    are its samples and their cell order when the budget is at most ``SAMPLE_CHUNK``; ``b``'s grid
+    (and tree, if needed) are built per call. A larger budget (a large or a subdivided mesh) is
+    sampled and measured ``SAMPLE_CHUNK`` samples at a time, in both directions, and nothing of it
+    is kept: the memory of a call is its grids, a chunk and 8 bytes a sample."""
     grid_a = _grid(a)
-    fwd = _exact_squared_distances(CellGrid(b.vertices, b.faces), b, samples_a, _sample_order(a, samples_a, grid_a))
-    bwd = _exact_squared_distances(grid_a, a, samples_b, grid_a.order(samples_b), tree=lambda: _tree(a))
-    return _stats(fwd), _stats(bwd)
+    grid_b = CellGrid(b.vertices, b.faces)
+    tree_b = _once(lambda: FaceTree(b.vertices, b.faces))
+    if n_target <= SAMPLE_CHUNK:
+        samples = _reference_samples(a, n_target)
+        fwd = _exact_squared_distances(grid_b, b, samples, _sample_order(a, samples, grid_a), tree_b)
+        fwd_stats = _stats(fwd)
+    else:
+        fwd_stats = _stats(_chunked_squared_distances(grid_b, b, MetroSamples(a, n_target), tree_b))
+    del grid_b, tree_b  # the backward direction needs only a's
+    bwd = _chunked_squared_distances(grid_a, a, MetroSamples(b, n_target), lambda: _tree(a))
+    return fwd_stats, _stats(bwd)
+
+
+def _chunked_squared_distances(grid: CellGrid, target: Mesh, samples: MetroSamples, tree) -> np.ndarray:
+    """Squared distances of ``samples`` to ``target`` (its ``grid``; ``tree()`` for the far ones),
+    a chunk at a time, each chunk in its own cell order."""
+    out = np.empty(len(samples))
+    at = 0
+    for points in samples.chunks(SAMPLE_CHUNK) if len(samples) > SAMPLE_CHUNK else [samples.points()]:
+        out[at:at + len(points)] = _exact_squared_distances(grid, target, points, grid.order(points), tree)
+        at += len(points)
+    return out
+
+
+def _once(build):
+    """``build`` as a function that builds on its first call only."""
+    made = []
+    return lambda: made[0] if made else (made.append(build()) or made[0])
 
 
 # -- engine "pymeshlab" ----------------------------------------------------------------------

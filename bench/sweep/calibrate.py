@@ -10,6 +10,11 @@ Search: a bracketing bisection on log(strength) (the distortion grows monotonica
 strength), where each step first tries the secant step of log(distortion) against log(strength)
 inside the bracket and falls back to the bisection midpoint when the secant leaves it. For the
 methods here distortion is close to proportional to strength, so it converges in 3-5 embeddings.
+A strength at which the evaluation fails (an attack that destroys the mesh, a method that
+refuses the strength) counts as above the target; once such a failure and a point below the
+target are within ``tolerance / 2`` of each other in strength, the search ends: the target is
+beyond what the strength can do before it fails (a method may slow down near the end of its range:
+a Cho 2007 variance embedding takes 51 s at 99 % of its largest alpha, 0.3 s at 15 %).
 
 The same search calibrates an attack (``calibrate_attack``, issue 25): any attack with a float
 strength parameter, searched until the attacked mesh is at a target distortion of the watermarked
@@ -26,6 +31,21 @@ from watermark.mesh import Mesh
 from watermark.params import Param
 
 from bench.metrics import measure
+
+
+class CalibrationShort(MeshmarkError):
+    """The search ended without reaching its target. ``best``: (strength, distortion, result,
+    evaluations) of the point closest to the target; ``below``: the same of the largest distortion
+    under the target (None if none); ``overshot``: some strength tried went past the target (the
+    distortion jumps over it between two strengths the search closed in on), else every strength
+    tried stayed below it or failed (an attack that destroys the mesh, a method that refuses the
+    strength): the distortion saturates under the target."""
+
+    def __init__(self, message: str, best: tuple, overshot: bool, below: tuple | None = None):
+        super().__init__(message)
+        self.best = best
+        self.overshot = overshot
+        self.below = below
 
 
 @dataclass
@@ -49,6 +69,9 @@ def search(evaluate, start: float, bounds: tuple[float, float], target: float, t
     s = min(max(start, lo_bound), hi_bound)
     lo = hi = None  # (log s, log d) bracket ends: distortion below / above target
     best = None
+    overshot = False  # some strength gave a finite distortion above the target
+    below = None  # (s, d, result) of the largest distortion under the target
+    refused_above = False  # the bracket's upper end is a strength that failed (no distortion)
     for n in range(1, max_evaluations + 1):
         d, result = evaluate(s)
         if best is None or abs(math.log(max(d, 1e-300) / target)) < abs(math.log(max(best[1], 1e-300) / target)) \
@@ -56,12 +79,18 @@ def search(evaluate, start: float, bounds: tuple[float, float], target: float, t
             best = (s, d, result)
         if abs(d / target - 1) <= tolerance:
             return s, d, result, n
+        if d < target and (below is None or (d, s) > below[1::-1]):  # the larger strength on a tie
+            below = (s, d, result)
         point = (math.log(s), math.log(max(d, 1e-300)))
         if d < target:
             lo = point
         else:
             hi = point
+            overshot = overshot or math.isfinite(d)
+            refused_above = not math.isfinite(d)
         if lo is not None and hi is not None:
+            if refused_above and hi[0] - lo[0] < math.log1p(tolerance / 2):
+                break  # the most the strength can do before it fails: nothing left to search
             mid = 0.5 * (lo[0] + hi[0])
             slope = (hi[1] - lo[1]) / (hi[0] - lo[0]) if hi[0] != lo[0] else 0.0
             step = lo[0] + (math.log(target) - lo[1]) / slope if slope > 0 else mid
@@ -76,9 +105,12 @@ def search(evaluate, start: float, bounds: tuple[float, float], target: float, t
         s = new_s
     if best is None or not math.isfinite(best[1]):
         raise MeshmarkError(f"calibration of {what}: every strength tried failed (down to {s:.6g})")
-    s, d, _ = best
-    raise MeshmarkError(f"calibration of {what} did not reach {target:g} within {tolerance:.0%} (closest: "
-                        f"{s:.6g} gives {d:.6g}); the parameter range is [{lo_bound:g}, {hi_bound:g}]")
+    s, d, result = best
+    why = f"; stronger than {math.exp(hi[0]):.6g} fails" if refused_above and hi is not None else ""
+    raise CalibrationShort(f"calibration of {what} did not reach {target:g} within {tolerance:.0%} (closest: "
+                           f"{s:.6g} gives {d:.6g}); the parameter range is [{lo_bound:g}, {hi_bound:g}]{why}",
+                           best=(s, d, result, n), overshot=overshot,
+                           below=None if below is None else (*below, n))
 
 
 def strength_bounds(spec: Param) -> tuple[float, float]:
@@ -110,12 +142,19 @@ def calibrate(method: Method, mesh: Mesh, key: int, params: dict, metric: str, t
 
 
 def calibrate_attack(name: str, mesh: Mesh, seed: int, level: dict, metric: str, target: float, param: str,
-                     tolerance: float = 0.02, attacker=None, max_evaluations: int = 30) -> Calibration:
+                     tolerance: float = 0.02, attacker=None, max_evaluations: int = 30,
+                     ceiling: bool = False) -> Calibration:
     """The attack ``name``'s float parameter ``param`` searched until ``metric`` of the attacked mesh
     against ``mesh`` (the watermarked one, in a sweep) is within ``tolerance`` of ``target``: the
     attacks of a config compared at equal damage. The same search as the embedding's; the seed and
     the other parameters stay fixed (a random attack draws the same numbers at every strength).
-    ``watermarked`` of the result is the attacked mesh, ``record`` is None."""
+    ``watermarked`` of the result is the attacked mesh, ``record`` is None.
+
+    ``ceiling``: when no strength lands within ``tolerance`` of the target, return the most
+    damaging point found under the target instead of failing: the attack at the most damage it can
+    do up to the target, ``reached`` says how much. That is its plateau when the damage saturates
+    below the target (every strength tried stayed under it or failed), and the strength just
+    before the jump when the damage jumps over the target."""
     from attacks import apply_attack, get_attack
 
     spec = {p.name: p for p in get_attack(name).params}.get(param)
@@ -131,6 +170,11 @@ def calibrate_attack(name: str, mesh: Mesh, seed: int, level: dict, metric: str,
 
     bounds = strength_bounds(spec)
     start = float(level.get(param) or (bounds[0] * bounds[1]) ** 0.5)
-    s, d, attacked, n = search(evaluate, start, bounds, target, tolerance, max_evaluations,
-                               f"attack {name}.{param} to {metric}")
+    try:
+        s, d, attacked, n = search(evaluate, start, bounds, target, tolerance, max_evaluations,
+                                   f"attack {name}.{param} to {metric}")
+    except CalibrationShort as short:
+        if not ceiling or short.below is None:
+            raise
+        s, d, attacked, n = short.below
     return Calibration(param, s, metric, target, d, n, attacked, None)

@@ -57,12 +57,15 @@ class AttackCalibrateSpec(_Strict):
     """Equal damage (issue 25): search the attack's float parameter ``param`` until ``metric`` of
     the attacked mesh against the watermarked one is within ``tolerance`` of ``target`` (per cell;
     a list of targets is a grid axis). ``param`` may be left out when the attack has one float
-    parameter."""
+    parameter. ``ceiling``: an attack whose damage cannot land on the target (it saturates below
+    it or jumps over it) is scored at the most damage it did below the target
+    (``attack_calib_reached`` says how much) instead of failing its cell."""
 
     metric: Literal["mrms", "hausdorff", "msdm2"]
     target: Union[float, list[float]]
     param: str | None = None
     tolerance: float = Field(0.02, gt=0, lt=1)
+    ceiling: bool = False
 
     @field_validator("target")
     @classmethod
@@ -349,4 +352,6 @@ def _attack_calibrations(spec: AttackSpec, atk) -> list[dict | None]:
         raise ParameterError(f"calibrate.param: attack {spec.name} has no float parameter {param!r}; its float "
                              f"parameters: {', '.join(floats) or 'none'}")
     targets = c.target if isinstance(c.target, list) else [c.target]
-    return [{"metric": c.metric, "target": float(t), "param": param, "tolerance": c.tolerance} for t in targets]
+    extra = {"ceiling": True} if c.ceiling else {}  # absent when off: the cells stored before it keep their keys
+    return [{"metric": c.metric, "target": float(t), "param": param, "tolerance": c.tolerance, **extra}
+            for t in targets]
