@@ -18,6 +18,7 @@ also per vertex. ``--compare REV`` runs the same models with revision REV's code
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import subprocess
 import sys
@@ -80,13 +81,14 @@ def run(model: Path, cells: list[str], code: Path | None) -> dict:
         cmd = [sys.executable, "-c", "import sys; from bench.cli import main; sys.exit(main())",
                "run", str(path), "--out", str(Path(tmp) / "out"), "--jobs", "1", "--fresh", "--quiet"]
         env = revision.env_with(code, {"OMP_NUM_THREADS": "1", "IGL_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"})
+        log = Path(tmp) / "stderr.txt"
         t0 = time.perf_counter()
-        proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        _, status, usage = os.wait4(proc.pid, 0)
+        with open(log, "w") as err:  # a file, not a pipe: nothing to read before the child ends
+            proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=err)
+            _, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - t0
-        err = proc.stderr.read()
         if os.waitstatus_to_exitcode(status) != 0:
-            sys.exit(f"meshmark run on {model.name} failed:\n{err}")
+            sys.exit(f"meshmark run on {model.name} failed:\n{log.read_text()}")
         import pandas as pd
 
         rows = pd.read_csv(Path(tmp) / "out" / "results.csv")
@@ -112,23 +114,13 @@ def main(argv=None) -> None:
     print(f"cells: {', '.join(cells)}; one process per model, one thread; load {os.getloadavg()[0]:.2f}", flush=True)
     print("| model | vertices | faces | revision | wall (s) | peak RSS (GiB) | KiB a vertex |")
     print("| --- | ---: | ---: | --- | ---: | ---: | ---: |")
-    for path in paths:
-        codes = [("working tree", None)]
-        with revision.checkout(args.compare) if args.compare else _nothing() as rev:
-            if rev is not None:
-                codes.insert(0, (rev[1], rev[0]))
+    with revision.checkout(args.compare) if args.compare else contextlib.nullcontext() as rev:
+        codes = ([(rev[1], rev[0])] if rev is not None else []) + [("working tree", None)]
+        for path in paths:
             for name, code in codes:
                 r = run(path, cells, code)
                 print(f"| {path.stem} | {r['vertices']:,} | {r['faces']:,} | {name} | {r['wall']:.1f} | "
                       f"{r['peak_gib']:.2f} | {r['peak_gib'] * 2**20 / r['vertices']:.1f} |", flush=True)
-
-
-class _nothing:
-    def __enter__(self):
-        return None
-
-    def __exit__(self, *exc):
-        return False
 
 
 if __name__ == "__main__":

@@ -63,10 +63,10 @@ class Cells:
                    f_idx: np.ndarray | None = None) -> np.ndarray:
         """``out`` (n_cells,) plus every face's ``face_value`` spread over the cells as
         :meth:`assignment` spreads it (``f_idx`` as there), each weight x value added to ``out`` in
-        turn: ``np.bincount`` of the assignment's cells bit for bit when ``out`` starts at zero, and
-        two calls on one ``out`` add as one ``bincount`` of both lists concatenated. The soft assignment runs compiled
-        (``watermark.cylinder_kernels``), without the (points, 4) temporaries; the others through
-        numpy."""
+        turn: ``np.bincount`` of the assignment's cells bit for bit when ``out`` starts at zero,
+        and two calls on one ``out`` add as one ``bincount`` of both lists concatenated. The soft
+        assignment runs compiled (``watermark.cylinder_kernels``), without the (points, 4)
+        temporaries; the others through numpy."""
         if self.assign != "soft":
             idx, wgt = self.assignment(corners, f_idx)
             np.add.at(out, idx.ravel(), (wgt * face_value[:, None]).ravel())  # in order, as bincount adds

@@ -55,6 +55,7 @@ attack causes; this is why it is not the default.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -140,7 +141,7 @@ class MetroSamples:
         self.mesh = mesh
         self.referenced = np.flatnonzero(np.bincount(mesh.faces.ravel(), minlength=mesh.n_vertices))  # index order
         n_vert = len(self.referenced)
-        self.edge_counts = self.face_nodes = self.face_order = None
+        self.edge_counts = self.face_nodes = self.face_order = self.face_counts = None
         area = float(mesh.face_areas.sum())
         budget = n_target - n_vert
         total = n_vert
@@ -165,7 +166,11 @@ class MetroSamples:
 
     def chunks(self, chunk: int | None = SAMPLE_CHUNK):
         """The points as consecutive arrays of about ``chunk`` points (an edge's or a face's points
-        are never split); ``None``: one array per kind (vertices, edges, faces)."""
+        are never split), all in one array when they are no more than ``chunk``; ``None``: one
+        array per kind (vertices, edges, faces)."""
+        if chunk is not None and self.total <= chunk:
+            yield self.points()
+            return
         v, mesh = self.mesh.vertices, self.mesh
         yield from _pieces(lambda a, b: v[self.referenced[a:b]], np.ones(len(self.referenced), np.int64), chunk)
         if self.edge_counts is not None:
@@ -320,16 +325,14 @@ def _tree(mesh: Mesh) -> FaceTree:
     return cached(mesh, "metro_tree", lambda: FaceTree(mesh.vertices, mesh.faces), freeze=lambda t: t)
 
 
-def _exact_squared_distances(grid: CellGrid, target: Mesh, points: np.ndarray, order: np.ndarray,
-                             tree=None) -> np.ndarray:
-    """Grid search, then the face tree (``tree()``, default a new tree of ``target``) for the
-    points where the grid gave up, in the same visiting order (the same floats either way)."""
+def _exact_squared_distances(grid: CellGrid, points: np.ndarray, order: np.ndarray, tree) -> np.ndarray:
+    """Grid search, then the face tree of the grid's mesh (``tree()``) for the points where the
+    grid gave up, in the same visiting order (the same floats either way)."""
     d2 = grid.squared_distances(points, order)
     far = np.isnan(d2)
     if far.any():
         far_order = order[far[order]]  # the given-up points, in the grid's visiting order
-        d2[far_order] = (tree() if tree is not None else FaceTree(target.vertices, target.faces)) \
-            .squared_distances(points, far_order)[far_order]
+        d2[far_order] = tree().squared_distances(points, far_order)[far_order]
     return d2
 
 
@@ -343,33 +346,27 @@ def _two_way_distances_grid(a: Mesh, b: Mesh, n_target: int) -> tuple[dict, dict
     is kept: the memory of a call is its grids, a chunk and 8 bytes a sample."""
     grid_a = _grid(a)
     grid_b = CellGrid(b.vertices, b.faces)
-    tree_b = _once(lambda: FaceTree(b.vertices, b.faces))
+    tree_b = functools.cache(lambda: FaceTree(b.vertices, b.faces))  # built if a sample needs it
     if n_target <= SAMPLE_CHUNK:
         samples = _reference_samples(a, n_target)
-        fwd = _exact_squared_distances(grid_b, b, samples, _sample_order(a, samples, grid_a), tree_b)
+        fwd = _exact_squared_distances(grid_b, samples, _sample_order(a, samples, grid_a), tree_b)
         fwd_stats = _stats(fwd)
     else:
-        fwd_stats = _stats(_chunked_squared_distances(grid_b, b, MetroSamples(a, n_target), tree_b))
+        fwd_stats = _stats(_chunked_squared_distances(grid_b, MetroSamples(a, n_target), tree_b))
     del grid_b, tree_b  # the backward direction needs only a's
-    bwd = _chunked_squared_distances(grid_a, a, MetroSamples(b, n_target), lambda: _tree(a))
+    bwd = _chunked_squared_distances(grid_a, MetroSamples(b, n_target), lambda: _tree(a))
     return fwd_stats, _stats(bwd)
 
 
-def _chunked_squared_distances(grid: CellGrid, target: Mesh, samples: MetroSamples, tree) -> np.ndarray:
-    """Squared distances of ``samples`` to ``target`` (its ``grid``; ``tree()`` for the far ones),
-    a chunk at a time, each chunk in its own cell order."""
+def _chunked_squared_distances(grid: CellGrid, samples: MetroSamples, tree) -> np.ndarray:
+    """Squared distances of ``samples`` to the mesh of ``grid`` (``tree()`` for the far ones), a
+    chunk at a time, each chunk in its own cell order."""
     out = np.empty(len(samples))
     at = 0
-    for points in samples.chunks(SAMPLE_CHUNK) if len(samples) > SAMPLE_CHUNK else [samples.points()]:
-        out[at:at + len(points)] = _exact_squared_distances(grid, target, points, grid.order(points), tree)
+    for points in samples.chunks(SAMPLE_CHUNK):
+        out[at:at + len(points)] = _exact_squared_distances(grid, points, grid.order(points), tree)
         at += len(points)
     return out
-
-
-def _once(build):
-    """``build`` as a function that builds on its first call only."""
-    made = []
-    return lambda: made[0] if made else (made.append(build()) or made[0])
 
 
 # -- engine "pymeshlab" ----------------------------------------------------------------------

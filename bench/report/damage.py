@@ -6,7 +6,7 @@ search found), ``attack_calib_target`` and ``attack_calib_reached``. ``equal_dam
 table of those cells: rows = attack family, attack and target, one column per method setting
 (mean BER over keys and trials, ``1 - rho`` for a zero-bit setting), beside the strength each
 attack needed and how many cells were scored at the attack's ceiling (``calibrate: {ceiling:
-true}``: the damage reached is more than 2 %, the default tolerance, below the target). ``plot_ber_vs_damage`` draws every H1 row with a measured ``attack_mrms``, calibrated
+true}``: the damage reached is more than the default tolerance, 2 %, below the target). ``plot_ber_vs_damage`` draws every H1 row with a measured ``attack_mrms``, calibrated
 or not: BER (or 1 - rho) against d_MRMS of the attacked mesh (vs the watermarked one), one panel
 per family, one line per setting and attack (the marker names the attack). Reads prepared rows (``bench.report.run_report.prepare``) only.
 """
@@ -17,10 +17,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from bench.sweep.config import DEFAULT_TOLERANCE
+
 from . import stats
-
-
-CEILING_SHORTFALL = 0.02  # a cell whose attack reached less than target x (1 - this): scored at its ceiling
 
 
 def _error(g: pd.DataFrame) -> pd.Series:
@@ -46,7 +45,7 @@ def equal_damage(d: pd.DataFrame) -> pd.DataFrame:
                    strength=pd.to_numeric(h1["attack_strength"], errors="coerce"),
                    reached=pd.to_numeric(h1["attack_calib_reached"], errors="coerce"))
     keys = ["attack_family", "attack", "target"]
-    h1 = h1.assign(short=h1["reached"] < h1["target"] * (1 - CEILING_SHORTFALL))
+    h1 = h1.assign(short=h1["reached"] < h1["target"] * (1 - DEFAULT_TOLERANCE))
     out = h1.groupby(keys, sort=False).agg(strength=("strength", "mean"), reached=("reached", "mean"),
                                            short=("short", "sum"))
     per = h1.pivot_table(index=keys, columns="setting", values="err", aggfunc="mean", sort=False)

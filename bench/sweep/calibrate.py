@@ -32,19 +32,17 @@ from watermark.params import Param
 
 from bench.metrics import measure
 
+from .config import DEFAULT_TOLERANCE
+
 
 class CalibrationShort(MeshmarkError):
-    """The search ended without reaching its target. ``best``: (strength, distortion, result,
-    evaluations) of the point closest to the target; ``below``: the same of the largest distortion
-    under the target (None if none); ``overshot``: some strength tried went past the target (the
-    distortion jumps over it between two strengths the search closed in on), else every strength
-    tried stayed below it or failed (an attack that destroys the mesh, a method that refuses the
-    strength): the distortion saturates under the target."""
+    """The search ended without landing within its tolerance of the target. ``below``: (strength,
+    distortion, result, evaluations) of the largest distortion found under the target (None if
+    none): the most an attack does up to the target, whether its distortion saturates below it or
+    jumps over it (``calibrate_attack(ceiling=True)``)."""
 
-    def __init__(self, message: str, best: tuple, overshot: bool, below: tuple | None = None):
+    def __init__(self, message: str, below: tuple | None = None):
         super().__init__(message)
-        self.best = best
-        self.overshot = overshot
         self.below = below
 
 
@@ -69,7 +67,6 @@ def search(evaluate, start: float, bounds: tuple[float, float], target: float, t
     s = min(max(start, lo_bound), hi_bound)
     lo = hi = None  # (log s, log d) bracket ends: distortion below / above target
     best = None
-    overshot = False  # some strength gave a finite distortion above the target
     below = None  # (s, d, result) of the largest distortion under the target
     refused_above = False  # the bracket's upper end is a strength that failed (no distortion)
     for n in range(1, max_evaluations + 1):
@@ -86,7 +83,6 @@ def search(evaluate, start: float, bounds: tuple[float, float], target: float, t
             lo = point
         else:
             hi = point
-            overshot = overshot or math.isfinite(d)
             refused_above = not math.isfinite(d)
         if lo is not None and hi is not None:
             if refused_above and hi[0] - lo[0] < math.log1p(tolerance / 2):
@@ -105,11 +101,10 @@ def search(evaluate, start: float, bounds: tuple[float, float], target: float, t
         s = new_s
     if best is None or not math.isfinite(best[1]):
         raise MeshmarkError(f"calibration of {what}: every strength tried failed (down to {s:.6g})")
-    s, d, result = best
+    s, d, _ = best
     why = f"; stronger than {math.exp(hi[0]):.6g} fails" if refused_above and hi is not None else ""
     raise CalibrationShort(f"calibration of {what} did not reach {target:g} within {tolerance:.0%} (closest: "
                            f"{s:.6g} gives {d:.6g}); the parameter range is [{lo_bound:g}, {hi_bound:g}]{why}",
-                           best=(s, d, result, n), overshot=overshot,
                            below=None if below is None else (*below, n))
 
 
@@ -123,7 +118,7 @@ def strength_bounds(spec: Param) -> tuple[float, float]:
 
 
 def calibrate(method: Method, mesh: Mesh, key: int, params: dict, metric: str, target: float,
-              param: str = "alpha", tolerance: float = 0.02, max_evaluations: int = 30) -> Calibration:
+              param: str = "alpha", tolerance: float = DEFAULT_TOLERANCE, max_evaluations: int = 30) -> Calibration:
     spec = {p.name: p for p in method.params}.get(param)
     if spec is None or spec.kind != "float":
         raise MeshmarkError(f"calibration: method {method.name} has no float parameter {param!r}")
@@ -142,7 +137,7 @@ def calibrate(method: Method, mesh: Mesh, key: int, params: dict, metric: str, t
 
 
 def calibrate_attack(name: str, mesh: Mesh, seed: int, level: dict, metric: str, target: float, param: str,
-                     tolerance: float = 0.02, attacker=None, max_evaluations: int = 30,
+                     tolerance: float = DEFAULT_TOLERANCE, attacker=None, max_evaluations: int = 30,
                      ceiling: bool = False) -> Calibration:
     """The attack ``name``'s float parameter ``param`` searched until ``metric`` of the attacked mesh
     against ``mesh`` (the watermarked one, in a sweep) is within ``tolerance`` of ``target``: the

@@ -37,13 +37,17 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
+#: Default relative tolerance of a calibration (of a method's strength and of an attack's).
+DEFAULT_TOLERANCE = 0.02
+
+
 class CalibrateSpec(_Strict):
     """Find the strength that puts the watermarked mesh at ``target`` (per model and key)."""
 
     metric: Literal["mrms", "msdm2", "msdm"]
     target: float = Field(gt=0)
     param: str = "alpha"
-    tolerance: float = Field(0.02, gt=0, lt=1)
+    tolerance: float = Field(DEFAULT_TOLERANCE, gt=0, lt=1)
 
 
 class MethodSpec(_Strict):
@@ -64,7 +68,7 @@ class AttackCalibrateSpec(_Strict):
     metric: Literal["mrms", "hausdorff", "msdm2"]
     target: Union[float, list[float]]
     param: str | None = None
-    tolerance: float = Field(0.02, gt=0, lt=1)
+    tolerance: float = Field(DEFAULT_TOLERANCE, gt=0, lt=1)
     ceiling: bool = False
 
     @field_validator("target")
