@@ -109,6 +109,42 @@ def test_a_chunked_budget_gives_the_whole_budgets_floats(name, params, monkeypat
     assert not [k for k in fresh.__dict__.get("_topology_cache", {}) if k[0] in ("metro_samples", "metro_order")]
 
 
+@pytest.mark.parametrize("n, dims", [(100_000, (10, 10, 10)), (2_000, (30, 40, 50))])
+def test_cell_order_is_a_stable_sort_of_the_cells(n, dims):
+    """Counting sort (few cells a point) and key sort (many): the points cell by cell, each cell's
+    in index order, points on cell walls and outside the grid included."""
+    from bench.metrics.closest_point_kernels import cell_order
+
+    rng = np.random.default_rng(4)
+    h = 0.37
+    pts = rng.uniform(-0.5, 1.2, (n, 3)) * np.array(dims) * h
+    pts[::5] = np.round(pts[::5] / h) * h  # on walls
+    cells = np.clip(np.floor(pts / h).astype(np.int64), 0, np.array(dims) - 1)
+    keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+    order = cell_order(pts, np.zeros(3), h, np.array(dims, dtype=np.int64))
+    assert np.array_equal(order, np.argsort(keys, kind="stable"))
+
+
+def test_a_streamed_sum_is_numpys_sum_of_the_whole_array():
+    """``PairwiseSum`` fed in chunks against ``np.add.reduce`` of the concatenation: lengths around
+    numpy's blocks of 8 and 128 and their splits, chunks cut anywhere (inside a leaf run too)."""
+    from bench.metrics.pairwise_sum import PairwiseSum
+
+    rng = np.random.default_rng(3)
+    for n in [*range(0, 300, 7), 1023, 1024, 1025, 4096, 100_003, 1_000_001]:
+        a = rng.random(n) * 10.0 ** rng.uniform(-4, 4, n)
+        for pieces in (1, 2, 5, 40):
+            cuts = np.unique(np.r_[0, rng.integers(0, n + 1, pieces - 1), n])
+            total = PairwiseSum(n)
+            for lo, hi in zip(cuts[:-1], cuts[1:]):
+                total.add(a[lo:hi])
+            assert total.total() == np.add.reduce(a)
+    with pytest.raises(ValueError, match="given 3"):
+        short = PairwiseSum(4)
+        short.add(np.ones(3))
+        short.total()
+
+
 def test_far_samples_are_handed_to_the_tree_and_near_ones_are_not(sphere):
     moved = sphere.with_vertices(sphere.vertices + [10.0, 0.0, 0.0])
     pts = metro_sample_points(sphere, 10 * sphere.n_faces)

@@ -9,7 +9,7 @@ position on the tested surface (``method-notes.md`` 2.1 and 2.5):
    (``trimesh.registration.icp``) from both the identity and the moment estimate, keeping the one
    with the lower residual;
 2. resampling: the nearest tested vertex (``nearest``, scipy cKDTree), the closest point on the
-   tested surface (``closest``, libigl's AABB tree), or the point where the line from the frame
+   tested surface (``closest``, libigl's AABB tree: ``watermark.aabb``), or the point where the line from the frame
    origin through the original point meets the tested surface, nearest to the original point
    (``ray``, :func:`ray_points`): a radial watermark moves a vertex along exactly that line, so on
    a reordered or remeshed surface the ray finds the moved position itself, not a point beside it.
@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .aabb import AABB, default_threads
 from .mesh import Mesh
 
 ICP_SAMPLES = 4000
@@ -94,16 +95,20 @@ def refine_alignment(tested: Mesh, matrix: np.ndarray, points: np.ndarray, itera
     translation t (Chen & Medioni's point-to-plane ICP, with scale); it converges in a few steps
     where point-to-point ICP creeps along the surface.
     """
-    import igl
     from scipy.spatial.transform import Rotation
 
     p = np.ascontiguousarray(points, dtype=np.float64)
     centre = p.mean(axis=0)
     size = float(np.sqrt(((p - centre) ** 2).sum(axis=1).mean())) or 1.0
     faces = np.ascontiguousarray(tested.faces)
+    tree = None
     for _ in range(iterations):
         aligned = np.ascontiguousarray(_apply(matrix, tested.vertices))
-        _, fid, c = igl.point_mesh_squared_distance(p, aligned, faces)
+        if tree is None:
+            tree = AABB(aligned, faces)  # libigl's tree and answers (watermark.aabb)
+        else:
+            tree.move(aligned)
+        _, fid, c = tree.squared_distance(p, default_threads())
         tri = aligned[faces[fid]]
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         norm = np.linalg.norm(n, axis=1)
@@ -178,7 +183,7 @@ def ray_points(vertices: np.ndarray, faces: np.ndarray, query: np.ndarray, origi
     ``incidence``: the (n, m) vertex-face incidence of ``faces`` if at hand (``Mesh.vertex_face_incidence``).
 
     1. local, exact: the line is tested (double precision) against the faces that share a corner
-       with the face closest to the query point (libigl AABB);
+       with the face closest to the query point (libigl's AABB answer: ``watermark.aabb``);
     2. where that finds nothing: every crossing of the ray from ``origin`` (libigl AABB
        ``intersect_ray``, in coordinates scaled to unit edge length: its single-precision test
        misses small triangles otherwise);
@@ -197,7 +202,7 @@ def ray_points(vertices: np.ndarray, faces: np.ndarray, query: np.ndarray, origi
     d = q - origin
     length = np.linalg.norm(d, axis=1)
     dirs = d / np.where(length > 0, length, 1.0)[:, None]
-    sqd, face_id, closest = igl.point_mesh_squared_distance(q, v, f)
+    sqd, face_id, closest = AABB(v, f).squared_distance(q, default_threads())
     edge = _mean_edge(v, f)
     limit = RAY_MAX_RATIO * np.sqrt(sqd) + 1e-9 * edge
     # faces around the corners of the closest face: concatenated CSR rows, one run per corner
@@ -255,12 +260,7 @@ def resample(tested: Mesh, matrix: np.ndarray, query: np.ndarray, how: str,
         _, idx = cKDTree(aligned).query(query)
         return aligned[idx]
     if how == "closest":
-        import igl
-
-        _, _, closest = igl.point_mesh_squared_distance(
-            np.ascontiguousarray(query), np.ascontiguousarray(aligned), np.ascontiguousarray(tested.faces)
-        )
-        return closest
+        return AABB(aligned, tested.faces).squared_distance(query, default_threads())[2]
     raise ValueError(f"unknown resampling {how!r}")
 
 

@@ -26,9 +26,9 @@ in float32 or with their own arithmetic (not libigl's floats).
 """
 from __future__ import annotations
 
-import os
-
 import numpy as np
+
+from watermark.aabb import default_threads
 
 from .closest_point_kernels import build_tree, cell_order, fill_cells, grid_search, njit, tree_search  # noqa: F401 (njit: None without numba)
 
@@ -55,7 +55,8 @@ class CellGrid:
     bounding box; a face is listed in every cell its bounding box overlaps (with a margin of
     1e-6 cells against rounding). With ``inline`` each listing carries its face's bounding box
     and corners (a cell's candidates are read from contiguous memory: faster queries, about 3 x
-    the memory and a longer build; used for the cached reference), else listings are face ids."""
+    the memory and a longer build; used for the cached reference), else listings are face ids.
+    Cell starts and listings are 32-bit integers below 67 M faces."""
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, inline: bool = False):
         tri, flo, fhi = _face_boxes(vertices, faces)
@@ -75,10 +76,12 @@ class CellGrid:
                 break
             h *= 1.5
         self.h, self.dims = h, dims
-        self.start, entry_face = fill_cells(lo, hi, dims)
+        # 32-bit listings (half the memory) while the listings, at most 32 m + 4096, fit
+        entry_type = np.int32 if 32 * m + 4096 < 2**31 else np.int64
+        self.start, entry_face = fill_cells(lo, hi, dims, np.zeros(int(np.prod(dims)) + 1, entry_type))
         del lo, hi
         if inline:  # each listing carries its face's box and corners: a cell's candidates are contiguous
-            self.ids = np.arange(len(entry_face), dtype=np.int64)
+            self.ids = np.arange(len(entry_face), dtype=entry_type)
             self.lo, self.hi, self.tri = flo[entry_face], fhi[entry_face], tri[entry_face]
         else:
             self.ids, self.lo, self.hi, self.tri = entry_face, flo, fhi, tri
@@ -174,12 +177,6 @@ def _read_only_view(a: np.ndarray, dtype=np.float64) -> np.ndarray:
 
 
 def _threads() -> int:
-    """Threads for the queries: ``IGL_NUM_THREADS`` (set per worker by ``bench.sweep.executors``),
-    else the cores this process may use."""
-    value = os.environ.get("IGL_NUM_THREADS", "")
-    if value.isdigit() and int(value) > 0:
-        return int(value)
-    try:
-        return len(os.sched_getaffinity(0)) or 1
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
+    """Threads for the queries: ``watermark.aabb.default_threads`` (``IGL_NUM_THREADS``, set per
+    worker by ``bench.sweep.executors``, else the cores this process may use)."""
+    return default_threads()

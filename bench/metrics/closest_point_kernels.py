@@ -2,7 +2,8 @@
 double in source order).
 
 - ``point_triangle_sqr``: libigl's ``point_simplex_squared_distance`` (Ericson, *Real-Time
-  Collision Detection*, 5.1.5), operation for operation in libigl's float order;
+  Collision Detection*, 5.1.5), operation for operation in libigl's float order (the kernel of
+  ``watermark.aabb_kernels``);
 - ``fill_cells``, ``cell_order``, ``grid_search``: the uniform grid's listing, visiting order and
   bounded search (``CellGrid``);
 - ``build_tree``, ``tree_search``: the bounding-volume hierarchy's build (deterministic
@@ -25,68 +26,25 @@ point_triangle_sqr = fill_cells = cell_order = grid_search = build_tree = tree_s
 
 
 if njit is not None:
-    _JIT = dict(cache=True, nogil=True, error_model="numpy")  # numpy error model: x / 0 -> inf, as in C++
+    from watermark.aabb_kernels import point_triangle_closest, select_by_key
 
-    @njit(inline="always", **_JIT)
-    def _dot(x0, x1, x2, y0, y1, y2):
-        # Eigen's fixed-size dot product of 3-vectors: (x0 y0 + x1 y1) + x2 y2 (checked bit for bit
-        # against libigl's results on 760,000 Bunny samples)
-        return (x0 * y0 + x1 * y1) + x2 * y2
+    _JIT = dict(cache=True, nogil=True, error_model="numpy")  # numpy error model: x / 0 -> inf, as in C++
 
     @njit(inline="always", **_JIT)
     def point_triangle_sqr(px, py, pz, t):
         """Squared distance of p to the triangle ``t`` (9 coordinates a, b, c): libigl's
-        ``point_simplex_squared_distance`` (Ericson's closest point by Voronoi regions, then
-        ``(p - c).squaredNorm()``), the same operations in the same order."""
-        a0, a1, a2, b0, b1, b2, c0, c1, c2 = t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8]
-        ab0, ab1, ab2 = b0 - a0, b1 - a1, b2 - a2
-        ac0, ac1, ac2 = c0 - a0, c1 - a1, c2 - a2
-        ap0, ap1, ap2 = px - a0, py - a1, pz - a2
-        d1 = _dot(ab0, ab1, ab2, ap0, ap1, ap2)
-        d2 = _dot(ac0, ac1, ac2, ap0, ap1, ap2)
-        if d1 <= 0.0 and d2 <= 0.0:  # vertex region a
-            return _dot(ap0, ap1, ap2, ap0, ap1, ap2)
-        bp0, bp1, bp2 = px - b0, py - b1, pz - b2
-        d3 = _dot(ab0, ab1, ab2, bp0, bp1, bp2)
-        d4 = _dot(ac0, ac1, ac2, bp0, bp1, bp2)
-        if d3 >= 0.0 and d4 <= d3:  # vertex region b
-            return _dot(bp0, bp1, bp2, bp0, bp1, bp2)
-        vc = d1 * d4 - d3 * d2
-        if (a0 != b0 or a1 != b1 or a2 != b2) and vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:  # edge ab
-            v = d1 / (d1 - d3)
-            e0, e1, e2 = px - (a0 + v * ab0), py - (a1 + v * ab1), pz - (a2 + v * ab2)
-            return _dot(e0, e1, e2, e0, e1, e2)
-        cp0, cp1, cp2 = px - c0, py - c1, pz - c2
-        d5 = _dot(ab0, ab1, ab2, cp0, cp1, cp2)
-        d6 = _dot(ac0, ac1, ac2, cp0, cp1, cp2)
-        if d6 >= 0.0 and d5 <= d6:  # vertex region c
-            return _dot(cp0, cp1, cp2, cp0, cp1, cp2)
-        vb = d5 * d2 - d1 * d6
-        if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:  # edge ac
-            w = d2 / (d2 - d6)
-            e0, e1, e2 = px - (a0 + w * ac0), py - (a1 + w * ac1), pz - (a2 + w * ac2)
-            return _dot(e0, e1, e2, e0, e1, e2)
-        va = d3 * d6 - d5 * d4
-        if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:  # edge bc
-            w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-            e0, e1, e2 = px - (b0 + w * (c0 - b0)), py - (b1 + w * (c1 - b1)), pz - (b2 + w * (c2 - b2))
-            return _dot(e0, e1, e2, e0, e1, e2)
-        denom = 1.0 / (va + vb + vc)  # interior
-        v = vb * denom
-        w = vc * denom
-        e0 = px - ((a0 + ab0 * v) + ac0 * w)
-        e1 = py - ((a1 + ab1 * v) + ac1 * w)
-        e2 = pz - ((a2 + ab2 * v) + ac2 * w)
-        return _dot(e0, e1, e2, e0, e1, e2)
+        ``point_simplex_squared_distance``, the same operations in the same order
+        (``watermark.aabb_kernels.point_triangle_closest``, whose closest point is not needed here)."""
+        return point_triangle_closest(px, py, pz, t)[0]
 
     @njit(**_JIT)
-    def fill_cells(lo, hi, dims):
-        """CSR of cells -> faces: ``start`` (cells + 1) and the face of every listing, faces in
-        increasing order within a cell. One array of cells + 1: the counts, summed in place into
-        the cells' ends, then moved down to their starts as the faces are placed from the last."""
+    def fill_cells(lo, hi, dims, start):
+        """CSR of cells -> faces: ``start`` (cells + 1, zeros on entry; its integer type is the
+        listing's) and the face of every listing, faces in increasing order within a cell. One
+        array of cells + 1: the counts, summed in place into the cells' ends, then moved down to
+        their starts as the faces are placed from the last."""
         ny, nz = dims[1], dims[2]
         n_cells = dims[0] * ny * nz
-        start = np.zeros(n_cells + 1, np.int64)
         for f in range(lo.shape[0]):
             for x in range(lo[f, 0], hi[f, 0] + 1):
                 for y in range(lo[f, 1], hi[f, 1] + 1):
@@ -96,7 +54,7 @@ if njit is not None:
         for c in range(n_cells + 1):  # start[c]: the end of cell c; start[n_cells]: every listing
             total += start[c]
             start[c] = total
-        entry = np.empty(total, np.int64)
+        entry = np.empty(total, start.dtype)
         for f in range(lo.shape[0] - 1, -1, -1):
             for x in range(lo[f, 0], hi[f, 0] + 1):
                 for y in range(lo[f, 1], hi[f, 1] + 1):
@@ -112,15 +70,21 @@ if njit is not None:
 
     @njit(**_JIT)
     def cell_order(points, origin, h, dims):
+        """The points by cell, each cell's in index order: a counting sort over the cells, or,
+        when the grid has more than 4 cells a point, a stable sort of the cell keys (the same
+        permutation without two arrays of cells + 1: 1 GB for the grid of an 8 M-face mesh)."""
         ny, nz = dims[1], dims[2]
         n = points.shape[0]
+        n_cells = dims[0] * ny * nz
         key = np.empty(n, np.int64)
-        counts = np.zeros(dims[0] * ny * nz + 1, np.int64)
         for i in range(n):
-            c = ((_cell_of(points[i, 0], origin[0], h, dims[0]) * ny + _cell_of(points[i, 1], origin[1], h, ny)) * nz
-                 + _cell_of(points[i, 2], origin[2], h, nz))
-            key[i] = c
-            counts[c + 1] += 1
+            key[i] = ((_cell_of(points[i, 0], origin[0], h, dims[0]) * ny + _cell_of(points[i, 1], origin[1], h, ny))
+                      * nz + _cell_of(points[i, 2], origin[2], h, nz))
+        if n_cells > 4 * n:
+            return np.argsort(key, kind="mergesort")
+        counts = np.zeros(n_cells + 1, np.int64)
+        for i in range(n):
+            counts[key[i] + 1] += 1
         pos = np.cumsum(counts)
         order = np.empty(n, np.int64)
         for i in range(n):
@@ -240,31 +204,6 @@ if njit is not None:
         return bx * bx + by * by + bz * bz
 
     @njit(**_JIT)
-    def _select(perm, key, axis, s, e, k):
-        """Reorder ``perm[s:e]`` so that ``perm[k]`` holds the element of rank ``k - s`` by
-        ``key[:, axis]``, smaller-or-equal ones before it and greater-or-equal ones after
-        (Hoare's quickselect, middle pivot: deterministic)."""
-        lo, hi = s, e - 1
-        while hi > lo:
-            pivot = key[perm[(lo + hi) // 2], axis]
-            i, j = lo, hi
-            while i <= j:
-                while key[perm[i], axis] < pivot:
-                    i += 1
-                while key[perm[j], axis] > pivot:
-                    j -= 1
-                if i <= j:
-                    perm[i], perm[j] = perm[j], perm[i]
-                    i += 1
-                    j -= 1
-            if k <= j:
-                hi = j
-            elif k >= i:
-                lo = i
-            else:
-                return
-
-    @njit(**_JIT)
     def build_tree(flo, fhi, centroid, leaf):
         """Nodes of the median-split hierarchy: boxes, first child (-1 for a leaf; the second
         child follows it), and each leaf's range in ``perm`` (faces in tree order)."""
@@ -302,7 +241,7 @@ if njit is not None:
                 if chi[d] - clo[d] > chi[axis] - clo[axis]:
                     axis = d
             mid = (s + e) // 2
-            _select(perm, centroid, axis, s, e, mid)
+            select_by_key(perm, centroid, axis, s, e, mid)
             child = n_nodes
             n_nodes += 2
             left[node] = child

@@ -64,6 +64,7 @@ from watermark.mesh import Mesh
 from watermark.topology import cached
 
 from .closest_point import CellGrid, FaceTree, njit  # njit is None without numba: ``grid`` is ``igl`` then
+from .pairwise_sum import PairwiseSum
 
 #: Metro's default density: the sample budget is this many times the larger face count.
 METRO_SAMPLES_PER_FACE = 10.0
@@ -343,7 +344,7 @@ def _two_way_distances_grid(a: Mesh, b: Mesh, n_target: int) -> tuple[dict, dict
     are its samples and their cell order when the budget is at most ``SAMPLE_CHUNK``; ``b``'s grid
     (and tree, if needed) are built per call. A larger budget (a large or a subdivided mesh) is
     sampled and measured ``SAMPLE_CHUNK`` samples at a time, in both directions, and nothing of it
-    is kept: the memory of a call is its grids, a chunk and 8 bytes a sample."""
+    is kept: the memory of a call is its grids and a chunk."""
     grid_a = _grid(a)
     grid_b = CellGrid(b.vertices, b.faces)
     tree_b = functools.cache(lambda: FaceTree(b.vertices, b.faces))  # built if a sample needs it
@@ -352,21 +353,28 @@ def _two_way_distances_grid(a: Mesh, b: Mesh, n_target: int) -> tuple[dict, dict
         fwd = _exact_squared_distances(grid_b, samples, _sample_order(a, samples, grid_a), tree_b)
         fwd_stats = _stats(fwd)
     else:
-        fwd_stats = _stats(_chunked_squared_distances(grid_b, MetroSamples(a, n_target), tree_b))
+        fwd_stats = _chunked_stats(grid_b, MetroSamples(a, n_target), tree_b)
     del grid_b, tree_b  # the backward direction needs only a's
-    bwd = _chunked_squared_distances(grid_a, MetroSamples(b, n_target), lambda: _tree(a))
-    return fwd_stats, _stats(bwd)
+    return fwd_stats, _chunked_stats(grid_a, MetroSamples(b, n_target), lambda: _tree(a))
 
 
-def _chunked_squared_distances(grid: CellGrid, samples: MetroSamples, tree) -> np.ndarray:
-    """Squared distances of ``samples`` to the mesh of ``grid`` (``tree()`` for the far ones), a
-    chunk at a time, each chunk in its own cell order."""
-    out = np.empty(len(samples))
-    at = 0
+def _chunked_stats(grid: CellGrid, samples: MetroSamples, tree) -> dict:
+    """:func:`_stats` of the squared distances of ``samples`` to the mesh of ``grid`` (``tree()``
+    for the far ones), measured a chunk at a time, each chunk in its own cell order. Above one
+    chunk the distances are not kept: their sums are numpy's pairwise sums of the whole array,
+    streamed (``pairwise_sum``), so the statistics are the same floats."""
+    n = len(samples)
+    if n <= SAMPLE_CHUNK:
+        points = samples.points()
+        return _stats(_exact_squared_distances(grid, points, grid.order(points), tree))
+    sum_d2, sum_d, top = PairwiseSum(n), PairwiseSum(n), -np.inf
     for points in samples.chunks(SAMPLE_CHUNK):
-        out[at:at + len(points)] = _exact_squared_distances(grid, points, grid.order(points), tree)
-        at += len(points)
-    return out
+        d2 = _exact_squared_distances(grid, points, grid.order(points), tree)
+        sum_d2.add(d2)
+        d = np.sqrt(np.maximum(d2, 0.0, out=d2), out=d2)
+        sum_d.add(d)
+        top = max(top, float(d.max()))
+    return {"rms": float(np.sqrt(sum_d2.total() / n)), "max": top, "mean": sum_d.total() / n}
 
 
 # -- engine "pymeshlab" ----------------------------------------------------------------------

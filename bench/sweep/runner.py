@@ -257,6 +257,7 @@ def run_cells(group: Group, cells: list[Cell], embedding: Embedding, attack_metr
             rows.append(h0)
         if on_cell is not None:
             on_cell(index, cell, rows[first:], attacked)
+        attacked = None  # not alive through the next cell's attack (a subdivided copy: a GB a million vertices)
     return rows
 
 

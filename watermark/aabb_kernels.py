@@ -1,0 +1,440 @@
+"""Compiled kernels of ``watermark.aabb``: libigl's AABB tree and its closest-point query (numba;
+nopython, no fast-math: IEEE double in source order).
+
+- ``point_triangle_closest``: libigl's ``point_simplex_squared_distance`` for a triangle (Ericson,
+  *Real-Time Collision Detection*, 5.1.5): the closest point by Voronoi regions, then
+  ``(p - c).squaredNorm()``, the same operations in the same order;
+- ``build_tree``: ``igl::AABB::init`` (libigl v2.6, ``AABB.cpp``): the faces' barycentres ranked per
+  axis; a node takes the box of its faces' corners, splits along the box's longest axis (the first
+  on a tie) at the median rank, ``(n + 1) // 2`` faces to the left child in their order, and a
+  single face makes a leaf;
+- ``query``: ``igl::AABB::squared_distance`` for every point: the same recursion (a child whose box
+  contains the point first, left before right, then the children by exterior distance, the left
+  one first on a tie, each only while its distance is below the best), a face replacing the best
+  only when strictly closer. So the same faces are measured in the same order, and on a tie the
+  same face wins.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_JIT = dict(cache=True, nogil=True, error_model="numpy")  # numpy error model: x / 0 -> inf, as in C++
+#: Stack frames: the halves of a node differ by at most one face, so the depth is log2(faces) + 1.
+_DEPTH = 256
+
+
+@njit(inline="always", **_JIT)
+def _dot(x0, x1, x2, y0, y1, y2):
+    # Eigen's fixed-size dot product of 3-vectors: (x0 y0 + x1 y1) + x2 y2
+    return (x0 * y0 + x1 * y1) + x2 * y2
+
+
+@njit(inline="always", **_JIT)
+def point_triangle_closest(px, py, pz, t):
+    """Squared distance of p to the triangle ``t`` (9 coordinates a, b, c) and the closest point:
+    ``(d2, cx, cy, cz)``, libigl's ``point_simplex_squared_distance`` operation for operation."""
+    a0, a1, a2, b0, b1, b2, c0, c1, c2 = t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8]
+    ab0, ab1, ab2 = b0 - a0, b1 - a1, b2 - a2
+    ac0, ac1, ac2 = c0 - a0, c1 - a1, c2 - a2
+    ap0, ap1, ap2 = px - a0, py - a1, pz - a2
+    d1 = _dot(ab0, ab1, ab2, ap0, ap1, ap2)
+    d2 = _dot(ac0, ac1, ac2, ap0, ap1, ap2)
+    if d1 <= 0.0 and d2 <= 0.0:  # vertex region a
+        q0, q1, q2 = a0, a1, a2
+    else:
+        bp0, bp1, bp2 = px - b0, py - b1, pz - b2
+        d3 = _dot(ab0, ab1, ab2, bp0, bp1, bp2)
+        d4 = _dot(ac0, ac1, ac2, bp0, bp1, bp2)
+        vc = d1 * d4 - d3 * d2
+        if d3 >= 0.0 and d4 <= d3:  # vertex region b
+            q0, q1, q2 = b0, b1, b2
+        elif (a0 != b0 or a1 != b1 or a2 != b2) and vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:  # edge ab
+            v = d1 / (d1 - d3)
+            q0, q1, q2 = a0 + v * ab0, a1 + v * ab1, a2 + v * ab2
+        else:
+            cp0, cp1, cp2 = px - c0, py - c1, pz - c2
+            d5 = _dot(ab0, ab1, ab2, cp0, cp1, cp2)
+            d6 = _dot(ac0, ac1, ac2, cp0, cp1, cp2)
+            vb = d5 * d2 - d1 * d6
+            va = d3 * d6 - d5 * d4
+            if d6 >= 0.0 and d5 <= d6:  # vertex region c
+                q0, q1, q2 = c0, c1, c2
+            elif vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:  # edge ac
+                w = d2 / (d2 - d6)
+                q0, q1, q2 = a0 + w * ac0, a1 + w * ac1, a2 + w * ac2
+            elif va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:  # edge bc
+                w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+                q0, q1, q2 = b0 + w * (c0 - b0), b1 + w * (c1 - b1), b2 + w * (c2 - b2)
+            else:  # interior
+                denom = 1.0 / (va + vb + vc)
+                v = vb * denom
+                w = vc * denom
+                q0 = (a0 + ab0 * v) + ac0 * w
+                q1 = (a1 + ab1 * v) + ac1 * w
+                q2 = (a2 + ab2 * v) + ac2 * w
+    e0, e1, e2 = px - q0, py - q1, pz - q2
+    return _dot(e0, e1, e2, e0, e1, e2), q0, q1, q2
+
+
+_THRESHOLD = 16  # libstdc++'s _S_threshold
+
+
+@njit(inline="always", **_JIT)
+def _less(x, idx, i, j):
+    return x[idx[i]] < x[idx[j]]
+
+
+@njit(**_JIT)
+def _adjust_heap(x, idx, first, hole, length, value):
+    top = hole
+    child = hole
+    while child < (length - 1) // 2:
+        child = 2 * (child + 1)
+        if x[idx[first + child]] < x[idx[first + child - 1]]:
+            child -= 1
+        idx[first + hole] = idx[first + child]
+        hole = child
+    if (length & 1) == 0 and child == (length - 2) // 2:
+        child = 2 * (child + 1)
+        idx[first + hole] = idx[first + child - 1]
+        hole = child - 1
+    parent = (hole - 1) // 2
+    while hole > top and x[idx[first + parent]] < x[value]:
+        idx[first + hole] = idx[first + parent]
+        hole = parent
+        parent = (hole - 1) // 2
+    idx[first + hole] = value
+
+
+@njit(**_JIT)
+def _heap_sort(x, idx, first, last):
+    """libstdc++'s ``__partial_sort(first, last, last)``: ``__make_heap``, then ``__sort_heap``."""
+    length = last - first
+    if length >= 2:
+        parent = (length - 2) // 2
+        while True:
+            _adjust_heap(x, idx, first, parent, length, idx[first + parent])
+            if parent == 0:
+                break
+            parent -= 1
+    while last - first > 1:
+        last -= 1
+        value = idx[last]
+        idx[last] = idx[first]
+        _adjust_heap(x, idx, first, 0, last - first, value)
+
+
+@njit(**_JIT)
+def _median_to_first(x, idx, result, a, b, c):
+    """libstdc++'s ``__move_median_to_first``: the median of a, b, c swapped into ``result``
+    (the comparisons are pure, so evaluating all three picks the same one)."""
+    ab, bc, ac = _less(x, idx, a, b), _less(x, idx, b, c), _less(x, idx, a, c)
+    if ab:
+        pick = b if bc else (c if ac else a)
+    else:
+        pick = a if ac else (c if bc else b)
+    idx[result], idx[pick] = idx[pick], idx[result]
+
+
+@njit(**_JIT)
+def _unguarded_insert(x, idx, last):
+    value = idx[last]
+    nxt = last - 1
+    while x[value] < x[idx[nxt]]:
+        idx[last] = idx[nxt]
+        last = nxt
+        nxt -= 1
+    idx[last] = value
+
+
+@njit(**_JIT)
+def std_sort_order(x):
+    """The permutation ``std::sort`` (libstdc++, GCC) leaves in an index array 0..n-1 sorted by
+    ``x[a] < x[b]``: libigl's ``sort`` with ``IndexLessThan``. Equal keys end up in the order this
+    particular algorithm leaves them (introsort: median-of-three quicksort down to runs of 16,
+    heap sort past 2 log2 n levels, then insertion sort), which is what libigl's tree depends on."""
+    n = x.shape[0]
+    idx = np.arange(n)
+    if n < 2:
+        return idx
+    stack = np.empty((2 * 64 + 2, 3), np.int64)  # first, last, depth left (the loop's recursion)
+    depth = 2 * _lg(n)
+    stack[0, 0], stack[0, 1], stack[0, 2] = 0, n, depth
+    sp = 1
+    while sp > 0:
+        sp -= 1
+        first, last, depth = stack[sp, 0], stack[sp, 1], stack[sp, 2]
+        while last - first > _THRESHOLD:
+            if depth == 0:
+                _heap_sort(x, idx, first, last)
+                break
+            depth -= 1
+            mid = first + (last - first) // 2
+            _median_to_first(x, idx, first, first + 1, mid, last - 1)
+            lo, hi = first + 1, last  # __unguarded_partition(first + 1, last, pivot = first)
+            while True:
+                while _less(x, idx, lo, first):
+                    lo += 1
+                hi -= 1
+                while _less(x, idx, first, hi):
+                    hi -= 1
+                if not lo < hi:
+                    break
+                idx[lo], idx[hi] = idx[hi], idx[lo]
+                lo += 1
+            # __introsort_loop(cut, last) first, then this loop on [first, cut): the right part is
+            # sorted completely before the left one continues (the order matters only for the heap
+            # sort's depth, which each part carries)
+            stack[sp, 0], stack[sp, 1], stack[sp, 2] = first, lo, depth
+            sp += 1
+            first = lo
+        # (a run of at most 16, or heap-sorted: left for the final insertion sort)
+    # __final_insertion_sort
+    end = min(n, _THRESHOLD)
+    for i in range(1, end):  # __insertion_sort(first, first + 16)
+        if _less(x, idx, i, 0):
+            value = idx[i]
+            for k in range(i, 0, -1):
+                idx[k] = idx[k - 1]
+            idx[0] = value
+        else:
+            _unguarded_insert(x, idx, i)
+    for i in range(end, n):  # __unguarded_insertion_sort(first + 16, last)
+        _unguarded_insert(x, idx, i)
+    return idx
+
+
+@njit(inline="always", **_JIT)
+def _lg(n):
+    """floor(log2(n)) of n > 0: libstdc++'s ``std::__lg``."""
+    k = 0
+    while n > 1:
+        n >>= 1
+        k += 1
+    return k
+
+
+@njit(**_JIT)
+def select_by_key(perm, key, axis, s, e, k):
+    """Reorder ``perm[s:e]`` so that ``perm[k]`` holds the element of rank ``k - s`` by
+    ``key[:, axis]``, smaller-or-equal ones before it and greater-or-equal ones after (Hoare's
+    quickselect, middle pivot: deterministic). Also ``bench.metrics.closest_point``'s tree build."""
+    lo, hi = s, e - 1
+    while hi > lo:
+        pivot = key[perm[(lo + hi) // 2], axis]
+        i, j = lo, hi
+        while i <= j:
+            while key[perm[i], axis] < pivot:
+                i += 1
+            while key[perm[j], axis] > pivot:
+                j -= 1
+            if i <= j:
+                perm[i], perm[j] = perm[j], perm[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            return
+
+
+@njit(**_JIT)
+def build_tree(v, faces, rank):
+    """The nodes of ``igl::AABB::init``: ``box`` (nodes, 6: lower, upper corner), ``node`` (nodes, 2):
+    the first child (the second follows it) and -1, or -1 and the face of a leaf; and ``axis``, the
+    axis each inner node split along. Node 0 is the root; 2 m - 1 nodes for m faces.
+
+    A node's faces are a run of ``elements``; their boxes (``fbox``) move with them, so a node's box
+    is a sequential scan, and the split is a stable partition of the run by rank."""
+    m = faces.shape[0]
+    n_nodes = 2 * m - 1
+    box = np.empty((n_nodes, 6))
+    node = np.full((n_nodes, 2), -1, np.int32)
+    axis_of = np.full(n_nodes, -1, np.int8)
+    elements = np.arange(m).astype(np.int32)
+    fbox = np.empty((m, 6))
+    for f in range(m):
+        for d in range(3):
+            x0, x1, x2 = v[faces[f, 0], d], v[faces[f, 1], d], v[faces[f, 2], d]
+            fbox[f, d] = min(x0, x1, x2)
+            fbox[f, 3 + d] = max(x0, x1, x2)
+    scratch = np.empty(m // 2 + 1, np.int32)  # the right part: at most half a node's faces
+    scratch_box = np.empty((m // 2 + 1, 6))
+    sel = np.empty(m, np.int32)
+    stack = np.empty((_DEPTH, 3), np.int64)  # node, first element, end (the tree is balanced)
+    stack[0, 0], stack[0, 1], stack[0, 2] = 0, 0, m
+    sp, used = 1, 1
+    while sp > 0:
+        sp -= 1
+        nd, s, e = stack[sp, 0], stack[sp, 1], stack[sp, 2]
+        for d in range(3):
+            lo, hi = fbox[s, d], fbox[s, 3 + d]
+            for k in range(s + 1, e):
+                lo = min(lo, fbox[k, d])
+                hi = max(hi, fbox[k, 3 + d])
+            box[nd, d], box[nd, 3 + d] = lo, hi
+        if e - s == 1:
+            node[nd, 1] = elements[s]
+            continue
+        axis = 0  # Eigen's maxCoeff: the first largest extent
+        for d in range(1, 3):
+            if box[nd, 3 + d] - box[nd, d] > box[nd, 3 + axis] - box[nd, axis]:
+                axis = d
+        axis_of[nd] = axis
+        n = e - s
+        sel[:n] = elements[s:e]
+        select_by_key(sel, rank, axis, 0, n, (n - 1) // 2)
+        med = rank[sel[(n - 1) // 2], axis]  # ranks are distinct: one median
+        nl = 0
+        nr = 0
+        for k in range(s, e):  # the left part keeps the elements' order, so does the right
+            f = elements[k]
+            if rank[f, axis] <= med:
+                elements[s + nl] = f
+                fbox[s + nl] = fbox[k]
+                nl += 1
+            else:
+                scratch[nr] = f
+                scratch_box[nr] = fbox[k]
+                nr += 1
+        for k in range(nr):
+            elements[s + nl + k] = scratch[k]
+            fbox[s + nl + k] = scratch_box[k]
+        node[nd, 0] = used
+        used += 2
+        stack[sp, 0], stack[sp, 1], stack[sp, 2] = used - 1, s + nl, e
+        stack[sp + 1, 0], stack[sp + 1, 1], stack[sp + 1, 2] = used - 2, s, s + nl
+        sp += 2
+    return box, node, axis_of
+
+
+@njit(**_JIT)
+def refit(v, faces, rank, box, node, axis_of):
+    """Recompute ``box`` for moved vertices whose barycentre ranks are ``rank``, bottom-up (a child's
+    index is above its parent's): the minima and maxima the build's scans give. True when
+    ``build_tree`` would build these very nodes: at every inner node the longest axis is the one it
+    split along, and along it every face of the left child ranks below every face of the right one
+    (the same faces on each side: the tree is a function of those sets). False leaves ``box`` stale."""
+    n_nodes = box.shape[0]
+    lo_rank = np.empty((n_nodes, 3), np.int32)
+    hi_rank = np.empty((n_nodes, 3), np.int32)
+    for nd in range(n_nodes - 1, -1, -1):
+        a = node[nd, 0]
+        if a < 0:
+            f = node[nd, 1]
+            for d in range(3):
+                x0, x1, x2 = v[faces[f, 0], d], v[faces[f, 1], d], v[faces[f, 2], d]
+                box[nd, d] = min(x0, x1, x2)
+                box[nd, 3 + d] = max(x0, x1, x2)
+                lo_rank[nd, d] = hi_rank[nd, d] = rank[f, d]
+            continue
+        for d in range(3):
+            box[nd, d] = min(box[a, d], box[a + 1, d])
+            box[nd, 3 + d] = max(box[a, 3 + d], box[a + 1, 3 + d])
+            lo_rank[nd, d] = min(lo_rank[a, d], lo_rank[a + 1, d])
+            hi_rank[nd, d] = max(hi_rank[a, d], hi_rank[a + 1, d])
+        axis = 0
+        for d in range(1, 3):
+            if box[nd, 3 + d] - box[nd, d] > box[nd, 3 + axis] - box[nd, axis]:
+                axis = d
+        if axis != axis_of[nd] or not hi_rank[a, axis] < lo_rank[a + 1, axis]:
+            return False
+    return True
+
+
+@njit(inline="always", **_JIT)
+def _contains(box, nd, px, py, pz):
+    return (box[nd, 0] <= px and box[nd, 1] <= py and box[nd, 2] <= pz
+            and px <= box[nd, 3] and py <= box[nd, 4] and pz <= box[nd, 5])
+
+
+@njit(inline="always", **_JIT)
+def _exterior_sqr(box, nd, px, py, pz):
+    """Eigen's ``AlignedBox::squaredExteriorDistance``, its order of operations."""
+    dist2 = 0.0
+    for d in range(3):
+        x = px if d == 0 else (py if d == 1 else pz)
+        if box[nd, d] > x:
+            aux = box[nd, d] - x
+            dist2 += aux * aux
+        elif x > box[nd, 3 + d]:
+            aux = x - box[nd, 3 + d]
+            dist2 += aux * aux
+    return dist2
+
+
+@njit(inline="always", **_JIT)
+def _wanted(is_left, seen, dl, dr, best):
+    """A child not looked at yet whose box is nearer than the best so far."""
+    if is_left:
+        return not seen & 1 and dl < best
+    return not seen & 2 and dr < best
+
+
+@njit(**_JIT)
+def query(points, v, faces, box, node, sqr_d, face, closest, i0, i1):
+    """``igl::AABB::squared_distance`` of the points [i0, i1): the recursion run on an explicit
+    stack whose frames remember which step of a node comes next."""
+    st_node = np.empty(_DEPTH, np.int64)
+    st_step = np.empty(_DEPTH, np.int64)
+    st_dl = np.empty(_DEPTH)
+    st_dr = np.empty(_DEPTH)
+    st_seen = np.empty(_DEPTH, np.int64)  # bit 1: left child looked at, bit 2: right child
+    t = np.empty(9)
+    for i in range(i0, i1):
+        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        best = np.inf
+        bi = -1
+        cx = cy = cz = 0.0
+        st_node[0], st_step[0], st_seen[0] = 0, 0, 0
+        sp = 1
+        while sp > 0:
+            top = sp - 1
+            nd = st_node[top]
+            a = node[nd, 0]
+            if a < 0:  # a leaf
+                f = node[nd, 1]
+                for c in range(3):
+                    for d in range(3):
+                        t[3 * c + d] = v[faces[f, c], d]
+                dd, qx, qy, qz = point_triangle_closest(px, py, pz, t)
+                if dd < best:
+                    best, bi, cx, cy, cz = dd, f, qx, qy, qz
+                sp -= 1
+                continue
+            b = a + 1
+            step = st_step[top]
+            push = -1
+            if step == 0:  # a child whose box holds the point must be looked at: left, then right
+                step = 1
+                if _contains(box, a, px, py, pz):
+                    push = a
+            if push < 0 and step == 1:
+                step = 2
+                if _contains(box, b, px, py, pz):
+                    push = b
+            if push < 0 and step == 2:
+                st_dl[top] = _exterior_sqr(box, a, px, py, pz)
+                st_dr[top] = _exterior_sqr(box, b, px, py, pz)
+                step = 3
+            for at in (3, 4):  # the nearer child first (the right one unless the left is nearer), then the other
+                if push < 0 and step == at:
+                    step = at + 1
+                    c = a if (st_dl[top] < st_dr[top]) == (at == 3) else b
+                    if _wanted(c == a, st_seen[top], st_dl[top], st_dr[top], best):
+                        push = c
+            st_step[top] = step
+            if push < 0:
+                sp -= 1
+                continue
+            st_seen[top] |= 1 if push == a else 2
+            st_node[sp], st_step[sp], st_seen[sp] = push, 0, 0
+            sp += 1
+        sqr_d[i] = best
+        face[i] = bi
+        closest[i, 0], closest[i, 1], closest[i, 2] = cx, cy, cz
