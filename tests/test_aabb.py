@@ -16,7 +16,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from watermark import aabb
-from watermark import aabb_kernels as kernels
+from watermark import std_sort
 from watermark.aabb import AABB, point_mesh_squared_distance
 
 
@@ -118,9 +118,9 @@ def test_std_sort_order_is_libstdcxx_std_sort(tmp_path):
     keys += [rng.integers(0, 4, n) for n in range(40)]
     for x in keys:
         x = np.ascontiguousarray(x, dtype=np.float64)
-        assert np.array_equal(kernels.std_sort_order(x), reference(x, "sort"))
+        assert np.array_equal(std_sort.std_sort_order(x), reference(x, "sort"))
         heap = np.arange(len(x))
-        kernels._heap_sort(x, heap, 0, len(x))
+        std_sort._heap_sort(x, heap, 0, len(x))
         assert np.array_equal(heap, reference(x, "partial"))
 
 

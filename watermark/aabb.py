@@ -11,12 +11,13 @@ the distance.
 so it returns libigl's squared distances, faces and closest points bit for bit, ties included
 (``tests/test_aabb.py`` compares the three arrays with libigl's). libigl ranks the faces'
 barycentres by ``std::sort``; where two share a coordinate (a scan's quantised coordinates) the
-rank is the one libstdc++'s introsort gives, reproduced step for step. libigl itself answers on
-non-finite coordinates and on fewer than four faces.
+rank is the one libstdc++'s introsort gives, reproduced step for step (``watermark.std_sort``).
+libigl itself answers on non-finite coordinates and on fewer than four faces.
 
 What it saves (``docs/performance.md``): libigl's tree is a node object per face and per inner
 node (about 80 bytes each, 2.2 GB for the 8 M faces of a subdivided million-vertex mesh); here
-it is 64 bytes a node in two arrays, with the triangles read through the face list. And
+it is 57 bytes a node in three arrays (box, children or face, split axis), with the triangles
+read through the face list. And
 :meth:`AABB.move` keeps the nodes of a tree whose vertices moved when libigl would build the same
 nodes (the same split axes, and the same faces on either side of every split), refitting only their boxes: the refined
 alignment's iterations move the mesh by a small similarity each time.
@@ -25,11 +26,11 @@ Hand-written (numba) because libigl's Python binding gives no access to its tree
 """
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
-from .aabb_kernels import build_tree, query, refit, std_sort_order
+from .aabb_kernels import build_tree, query, refit
+from .std_sort import std_sort_order
+from .threads import run_in_ranges
 
 #: Queries below this count run on one thread.
 _THREADED_FROM = 10_000
@@ -56,37 +57,32 @@ class AABB:
             return
         self.vertices, self.ranks = v, ranks
 
-    def squared_distance(self, points: np.ndarray, threads: int = 1):
+    def squared_distance(self, points: np.ndarray, threads: int | None = None):
         """``(sqr_d, face, closest)`` of every point: libigl's ``point_mesh_squared_distance``.
-        ``threads``: the queries split over that many threads (each answer is the same)."""
+        ``threads``: the queries split over that many threads (default ``threads.default_threads``;
+        each answer is the same)."""
         p = np.ascontiguousarray(points, dtype=np.float64)
         if self.ranks is None or not np.isfinite(p).all():
             return _libigl(p, self.vertices, self.faces)
         sqr_d = np.empty(len(p))
         face = np.empty(len(p), dtype=np.int64)
         closest = np.empty((len(p), 3))
-        args = (p, self.vertices, self.faces, self.box, self.node, sqr_d, face, closest)
-        if threads <= 1 or len(p) < _THREADED_FROM:
-            query(*args, 0, len(p))
-        else:
-            from concurrent.futures import ThreadPoolExecutor
-
-            cuts = np.linspace(0, len(p), threads + 1).astype(np.int64)
-            with ThreadPoolExecutor(threads) as pool:
-                list(pool.map(lambda k: query(*args, cuts[k], cuts[k + 1]), range(threads)))
+        run_in_ranges(query, (p, self.vertices, self.faces, self.box, self.node, sqr_d, face, closest), len(p),
+                      threads, _THREADED_FROM)
         return sqr_d, face, closest
 
 
-def point_mesh_squared_distance(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray):
+def point_mesh_squared_distance(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
+                                threads: int | None = None):
     """``(sqr_d, face, closest)``: ``igl.point_mesh_squared_distance(points, vertices, faces)``."""
-    return AABB(vertices, faces).squared_distance(points)
+    return AABB(vertices, faces).squared_distance(points, threads)
 
 
 def _barycentre_ranks(v: np.ndarray, faces: np.ndarray) -> np.ndarray | None:
     """(m, 3) int32: the rank of every face's barycentre along each axis, as libigl's
     ``barycenter`` and ``sort`` give it (``std::sort`` of the indices by value: where two
     barycentres share a coordinate, the order libstdc++'s introsort leaves them in,
-    ``aabb_kernels.std_sort_order``); None when libigl must build the tree itself (fewer than four
+    ``watermark.std_sort``); None when libigl must build the tree itself (fewer than four
     faces: libigl sorts 2 and 3 rows its own way; a non-finite coordinate)."""
     if len(faces) < 4 or not np.isfinite(v).all():
         return None
@@ -107,15 +103,3 @@ def _libigl(p: np.ndarray, v: np.ndarray, f: np.ndarray):
 
     sqr_d, face, closest = igl.point_mesh_squared_distance(p, v, f)
     return sqr_d, np.asarray(face, dtype=np.int64), closest
-
-
-def default_threads() -> int:
-    """Threads for closest-point queries: ``IGL_NUM_THREADS`` (what libigl reads; set per worker by
-    ``bench.sweep.executors``), else the cores this process may use."""
-    value = os.environ.get("IGL_NUM_THREADS", "")
-    if value.isdigit() and int(value) > 0:
-        return int(value)
-    try:
-        return len(os.sched_getaffinity(0)) or 1
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1

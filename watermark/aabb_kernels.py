@@ -8,15 +8,16 @@ nopython, no fast-math: IEEE double in source order).
   axis; a node takes the box of its faces' corners, splits along the box's longest axis (the first
   on a tie) at the median rank, ``(n + 1) // 2`` faces to the left child in their order, and a
   single face makes a leaf;
+- ``refit``: the boxes of moved vertices, and whether ``build_tree`` would build the same nodes;
 - ``query``: ``igl::AABB::squared_distance`` for every point: the same recursion (a child whose box
-  contains the point first, left before right, then the children by exterior distance, the left
-  one first on a tie, each only while its distance is below the best), a face replacing the best
-  only when strictly closer. So the same faces are measured in the same order, and on a tie the
-  same face wins.
+  contains the point first, left before right, then the children by exterior distance, the right
+  one first unless the left one is strictly nearer, each only while its distance is below the
+  best), a face replacing the best only when strictly closer. So the same faces are measured in
+  the same order, and on a tie the same face wins.
+
+The barycentres' ranks with ties are ``watermark.std_sort``'s.
 """
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from numba import njit
@@ -79,144 +80,6 @@ def point_triangle_closest(px, py, pz, t):
     return _dot(e0, e1, e2, e0, e1, e2), q0, q1, q2
 
 
-_THRESHOLD = 16  # libstdc++'s _S_threshold
-
-
-@njit(inline="always", **_JIT)
-def _less(x, idx, i, j):
-    return x[idx[i]] < x[idx[j]]
-
-
-@njit(**_JIT)
-def _adjust_heap(x, idx, first, hole, length, value):
-    top = hole
-    child = hole
-    while child < (length - 1) // 2:
-        child = 2 * (child + 1)
-        if x[idx[first + child]] < x[idx[first + child - 1]]:
-            child -= 1
-        idx[first + hole] = idx[first + child]
-        hole = child
-    if (length & 1) == 0 and child == (length - 2) // 2:
-        child = 2 * (child + 1)
-        idx[first + hole] = idx[first + child - 1]
-        hole = child - 1
-    parent = (hole - 1) // 2
-    while hole > top and x[idx[first + parent]] < x[value]:
-        idx[first + hole] = idx[first + parent]
-        hole = parent
-        parent = (hole - 1) // 2
-    idx[first + hole] = value
-
-
-@njit(**_JIT)
-def _heap_sort(x, idx, first, last):
-    """libstdc++'s ``__partial_sort(first, last, last)``: ``__make_heap``, then ``__sort_heap``."""
-    length = last - first
-    if length >= 2:
-        parent = (length - 2) // 2
-        while True:
-            _adjust_heap(x, idx, first, parent, length, idx[first + parent])
-            if parent == 0:
-                break
-            parent -= 1
-    while last - first > 1:
-        last -= 1
-        value = idx[last]
-        idx[last] = idx[first]
-        _adjust_heap(x, idx, first, 0, last - first, value)
-
-
-@njit(**_JIT)
-def _median_to_first(x, idx, result, a, b, c):
-    """libstdc++'s ``__move_median_to_first``: the median of a, b, c swapped into ``result``
-    (the comparisons are pure, so evaluating all three picks the same one)."""
-    ab, bc, ac = _less(x, idx, a, b), _less(x, idx, b, c), _less(x, idx, a, c)
-    if ab:
-        pick = b if bc else (c if ac else a)
-    else:
-        pick = a if ac else (c if bc else b)
-    idx[result], idx[pick] = idx[pick], idx[result]
-
-
-@njit(**_JIT)
-def _unguarded_insert(x, idx, last):
-    value = idx[last]
-    nxt = last - 1
-    while x[value] < x[idx[nxt]]:
-        idx[last] = idx[nxt]
-        last = nxt
-        nxt -= 1
-    idx[last] = value
-
-
-@njit(**_JIT)
-def std_sort_order(x):
-    """The permutation ``std::sort`` (libstdc++, GCC) leaves in an index array 0..n-1 sorted by
-    ``x[a] < x[b]``: libigl's ``sort`` with ``IndexLessThan``. Equal keys end up in the order this
-    particular algorithm leaves them (introsort: median-of-three quicksort down to runs of 16,
-    heap sort past 2 log2 n levels, then insertion sort), which is what libigl's tree depends on."""
-    n = x.shape[0]
-    idx = np.arange(n)
-    if n < 2:
-        return idx
-    stack = np.empty((2 * 64 + 2, 3), np.int64)  # first, last, depth left (the loop's recursion)
-    depth = 2 * _lg(n)
-    stack[0, 0], stack[0, 1], stack[0, 2] = 0, n, depth
-    sp = 1
-    while sp > 0:
-        sp -= 1
-        first, last, depth = stack[sp, 0], stack[sp, 1], stack[sp, 2]
-        while last - first > _THRESHOLD:
-            if depth == 0:
-                _heap_sort(x, idx, first, last)
-                break
-            depth -= 1
-            mid = first + (last - first) // 2
-            _median_to_first(x, idx, first, first + 1, mid, last - 1)
-            lo, hi = first + 1, last  # __unguarded_partition(first + 1, last, pivot = first)
-            while True:
-                while _less(x, idx, lo, first):
-                    lo += 1
-                hi -= 1
-                while _less(x, idx, first, hi):
-                    hi -= 1
-                if not lo < hi:
-                    break
-                idx[lo], idx[hi] = idx[hi], idx[lo]
-                lo += 1
-            # __introsort_loop(cut, last) first, then this loop on [first, cut): the right part is
-            # sorted completely before the left one continues (the order matters only for the heap
-            # sort's depth, which each part carries)
-            stack[sp, 0], stack[sp, 1], stack[sp, 2] = first, lo, depth
-            sp += 1
-            first = lo
-        # (a run of at most 16, or heap-sorted: left for the final insertion sort)
-    # __final_insertion_sort
-    end = min(n, _THRESHOLD)
-    for i in range(1, end):  # __insertion_sort(first, first + 16)
-        if _less(x, idx, i, 0):
-            value = idx[i]
-            for k in range(i, 0, -1):
-                idx[k] = idx[k - 1]
-            idx[0] = value
-        else:
-            _unguarded_insert(x, idx, i)
-    for i in range(end, n):  # __unguarded_insertion_sort(first + 16, last)
-        _unguarded_insert(x, idx, i)
-    return idx
-
-
-@njit(inline="always", **_JIT)
-def _lg(n):
-    """floor(log2(n)) of n > 0: libstdc++'s ``std::__lg``."""
-    k = 0
-    while n > 1:
-        n >>= 1
-        k += 1
-    return k
-
-
 @njit(**_JIT)
 def select_by_key(perm, key, axis, s, e, k):
     """Reorder ``perm[s:e]`` so that ``perm[k]`` holds the element of rank ``k - s`` by
@@ -243,6 +106,25 @@ def select_by_key(perm, key, axis, s, e, k):
             return
 
 
+@njit(inline="always", **_JIT)
+def _face_box(v, faces, f, out, row):
+    """``out[row]``: face f's box (lower corner, upper corner), the min and max of its corners."""
+    for d in range(3):
+        x0, x1, x2 = v[faces[f, 0], d], v[faces[f, 1], d], v[faces[f, 2], d]
+        out[row, d] = min(x0, x1, x2)
+        out[row, 3 + d] = max(x0, x1, x2)
+
+
+@njit(inline="always", **_JIT)
+def _longest_axis(box, nd):
+    """Eigen's ``maxCoeff`` of the box's extents: the first largest."""
+    axis = 0
+    for d in range(1, 3):
+        if box[nd, 3 + d] - box[nd, d] > box[nd, 3 + axis] - box[nd, axis]:
+            axis = d
+    return axis
+
+
 @njit(**_JIT)
 def build_tree(v, faces, rank):
     """The nodes of ``igl::AABB::init``: ``box`` (nodes, 6: lower, upper corner), ``node`` (nodes, 2):
@@ -259,10 +141,7 @@ def build_tree(v, faces, rank):
     elements = np.arange(m).astype(np.int32)
     fbox = np.empty((m, 6))
     for f in range(m):
-        for d in range(3):
-            x0, x1, x2 = v[faces[f, 0], d], v[faces[f, 1], d], v[faces[f, 2], d]
-            fbox[f, d] = min(x0, x1, x2)
-            fbox[f, 3 + d] = max(x0, x1, x2)
+        _face_box(v, faces, f, fbox, f)
     scratch = np.empty(m // 2 + 1, np.int32)  # the right part: at most half a node's faces
     scratch_box = np.empty((m // 2 + 1, 6))
     sel = np.empty(m, np.int32)
@@ -281,10 +160,7 @@ def build_tree(v, faces, rank):
         if e - s == 1:
             node[nd, 1] = elements[s]
             continue
-        axis = 0  # Eigen's maxCoeff: the first largest extent
-        for d in range(1, 3):
-            if box[nd, 3 + d] - box[nd, d] > box[nd, 3 + axis] - box[nd, axis]:
-                axis = d
+        axis = _longest_axis(box, nd)
         axis_of[nd] = axis
         n = e - s
         sel[:n] = elements[s:e]
@@ -327,10 +203,8 @@ def refit(v, faces, rank, box, node, axis_of):
         a = node[nd, 0]
         if a < 0:
             f = node[nd, 1]
+            _face_box(v, faces, f, box, nd)
             for d in range(3):
-                x0, x1, x2 = v[faces[f, 0], d], v[faces[f, 1], d], v[faces[f, 2], d]
-                box[nd, d] = min(x0, x1, x2)
-                box[nd, 3 + d] = max(x0, x1, x2)
                 lo_rank[nd, d] = hi_rank[nd, d] = rank[f, d]
             continue
         for d in range(3):
@@ -338,11 +212,8 @@ def refit(v, faces, rank, box, node, axis_of):
             box[nd, 3 + d] = max(box[a, 3 + d], box[a + 1, 3 + d])
             lo_rank[nd, d] = min(lo_rank[a, d], lo_rank[a + 1, d])
             hi_rank[nd, d] = max(hi_rank[a, d], hi_rank[a + 1, d])
-        axis = 0
-        for d in range(1, 3):
-            if box[nd, 3 + d] - box[nd, d] > box[nd, 3 + axis] - box[nd, axis]:
-                axis = d
-        if axis != axis_of[nd] or not hi_rank[a, axis] < lo_rank[a + 1, axis]:
+        axis = axis_of[nd]
+        if _longest_axis(box, nd) != axis or not hi_rank[a, axis] < lo_rank[a + 1, axis]:
             return False
     return True
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .aabb import AABB, default_threads
+from .aabb import AABB, point_mesh_squared_distance
 from .mesh import Mesh
 
 ICP_SAMPLES = 4000
@@ -108,7 +108,7 @@ def refine_alignment(tested: Mesh, matrix: np.ndarray, points: np.ndarray, itera
             tree = AABB(aligned, faces)  # libigl's tree and answers (watermark.aabb)
         else:
             tree.move(aligned)
-        _, fid, c = tree.squared_distance(p, default_threads())
+        _, fid, c = tree.squared_distance(p)
         tri = aligned[faces[fid]]
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         norm = np.linalg.norm(n, axis=1)
@@ -202,7 +202,7 @@ def ray_points(vertices: np.ndarray, faces: np.ndarray, query: np.ndarray, origi
     d = q - origin
     length = np.linalg.norm(d, axis=1)
     dirs = d / np.where(length > 0, length, 1.0)[:, None]
-    sqd, face_id, closest = AABB(v, f).squared_distance(q, default_threads())
+    sqd, face_id, closest = point_mesh_squared_distance(q, v, f)
     edge = _mean_edge(v, f)
     limit = RAY_MAX_RATIO * np.sqrt(sqd) + 1e-9 * edge
     # faces around the corners of the closest face: concatenated CSR rows, one run per corner
@@ -260,7 +260,7 @@ def resample(tested: Mesh, matrix: np.ndarray, query: np.ndarray, how: str,
         _, idx = cKDTree(aligned).query(query)
         return aligned[idx]
     if how == "closest":
-        return AABB(aligned, tested.faces).squared_distance(query, default_threads())[2]
+        return point_mesh_squared_distance(query, aligned, tested.faces)[2]
     raise ValueError(f"unknown resampling {how!r}")
 
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from watermark.aabb import default_threads
+from watermark.threads import run_in_ranges
 
 from .closest_point_kernels import build_tree, cell_order, fill_cells, grid_search, njit, tree_search  # noqa: F401 (njit: None without numba)
 
@@ -92,7 +92,7 @@ class CellGrid:
         return sum(a.nbytes for a in (self.start, self.ids, self.lo, self.hi, self.tri))
 
     def order(self, points: np.ndarray) -> np.ndarray:
-        """A permutation of ``points`` that visits them cell by cell (counting sort)."""
+        """A permutation of ``points`` that visits them cell by cell (``cell_order``)."""
         return cell_order(_read_only_view(points), self.origin, self.h, self.dims)
 
     def squared_distances(self, points: np.ndarray, order: np.ndarray | None = None,
@@ -102,8 +102,9 @@ class CellGrid:
         points = _read_only_view(points)
         order = self.order(points) if order is None else _read_only_view(order, np.int64)
         out = np.empty(len(points))
-        _run(grid_search, (points, order, self.origin, self.h, self.dims, self.start, self.ids, self.lo, self.hi,
-                       self.tri, self.slack, _REL_SLACK, GRID_MAX_SPAN, out), len(points), threads)
+        args = (points, order, self.origin, self.h, self.dims, self.start, self.ids, self.lo, self.hi, self.tri,
+                self.slack, _REL_SLACK, GRID_MAX_SPAN, out)
+        run_in_ranges(grid_search, args, len(points), threads, _THREADED_FROM)  # a range starts without a warm bound
         return out
 
 
@@ -149,23 +150,10 @@ class FaceTree:
         points = _read_only_view(points)
         order = np.arange(len(points)) if order is None else np.ascontiguousarray(order, dtype=np.int64)
         out = np.empty(len(points))
-        _run(tree_search, (points, order, self.node_lo, self.node_hi, self.left, self.first, self.count,
-                            self.lo, self.hi, self.tri, self.slack, _REL_SLACK, out), len(order), threads)
+        args = (points, order, self.node_lo, self.node_hi, self.left, self.first, self.count, self.lo, self.hi,
+                self.tri, self.slack, _REL_SLACK, out)
+        run_in_ranges(tree_search, args, len(order), threads, _THREADED_FROM)
         return out
-
-
-def _run(kernel, args: tuple, n: int, threads: int | None) -> None:
-    """``kernel(*args, i0, i1)`` over [0, n), in ``4 x threads`` chunks on a thread pool (the
-    kernels release the GIL; each chunk starts without a warm bound, the floats are the same)."""
-    threads = _threads() if threads is None else threads
-    if threads <= 1 or n < _THREADED_FROM:
-        kernel(*args, 0, n)
-        return
-    from concurrent.futures import ThreadPoolExecutor
-
-    cuts = np.linspace(0, n, 4 * threads + 1).astype(np.int64)
-    with ThreadPoolExecutor(threads) as pool:
-        list(pool.map(lambda k: kernel(*args, cuts[k], cuts[k + 1]), range(len(cuts) - 1)))
 
 
 def _read_only_view(a: np.ndarray, dtype=np.float64) -> np.ndarray:
@@ -174,9 +162,3 @@ def _read_only_view(a: np.ndarray, dtype=np.float64) -> np.ndarray:
     view = np.ascontiguousarray(a, dtype=dtype).view()
     view.setflags(write=False)
     return view
-
-
-def _threads() -> int:
-    """Threads for the queries: ``watermark.aabb.default_threads`` (``IGL_NUM_THREADS``, set per
-    worker by ``bench.sweep.executors``, else the cores this process may use)."""
-    return default_threads()

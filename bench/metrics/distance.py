@@ -292,7 +292,7 @@ def _two_way_distances_igl(a: Mesh, b: Mesh, samples_a: np.ndarray, samples_b: n
 
     fwd, _, _ = igl.point_mesh_squared_distance(samples_a, b.vertices, b.faces)
     bwd, _, _ = _cached_aabb(a).squared_distance(a.vertices, a.faces, samples_b)
-    return _stats(fwd), _stats(bwd)
+    return _stats([fwd], len(fwd)), _stats([bwd], len(bwd))
 
 
 def _reference_samples(mesh: Mesh, n_target: int) -> np.ndarray:
@@ -300,11 +300,17 @@ def _reference_samples(mesh: Mesh, n_target: int) -> np.ndarray:
     return cached(mesh, ("metro_samples", n_target), lambda: metro_sample_points(mesh, n_target), freeze=_read_only)
 
 
-def _stats(d2: np.ndarray) -> dict:
-    """RMS, max and mean distance of squared distances ``d2`` (overwritten with the distances)."""
-    rms = float(np.sqrt(np.mean(d2)))
-    d = np.sqrt(np.maximum(d2, 0.0, out=d2), out=d2)
-    return {"rms": rms, "max": float(d.max()), "mean": float(d.mean())}
+def _stats(d2_chunks, n: int) -> dict:
+    """RMS, max and mean distance of ``n`` squared distances given as consecutive arrays (each
+    overwritten with its distances): numpy's ``mean`` and ``max`` of the whole array, with its
+    pairwise sums streamed over the chunks (``pairwise_sum``), so no chunk needs to be kept."""
+    sum_d2, sum_d, top = PairwiseSum(n), PairwiseSum(n), -np.inf
+    for d2 in d2_chunks:
+        sum_d2.add(d2)
+        d = np.sqrt(np.maximum(d2, 0.0, out=d2), out=d2)
+        sum_d.add(d)
+        top = max(top, float(d.max()))
+    return {"rms": float(np.sqrt(sum_d2.total() / n)), "max": top, "mean": sum_d.total() / n}
 
 
 # -- engine "grid": bounded search over a cell grid, then a tree (bench.metrics.closest_point) ----
@@ -351,7 +357,7 @@ def _two_way_distances_grid(a: Mesh, b: Mesh, n_target: int) -> tuple[dict, dict
     if n_target <= SAMPLE_CHUNK:
         samples = _reference_samples(a, n_target)
         fwd = _exact_squared_distances(grid_b, samples, _sample_order(a, samples, grid_a), tree_b)
-        fwd_stats = _stats(fwd)
+        fwd_stats = _stats([fwd], len(fwd))
     else:
         fwd_stats = _chunked_stats(grid_b, MetroSamples(a, n_target), tree_b)
     del grid_b, tree_b  # the backward direction needs only a's
@@ -360,21 +366,10 @@ def _two_way_distances_grid(a: Mesh, b: Mesh, n_target: int) -> tuple[dict, dict
 
 def _chunked_stats(grid: CellGrid, samples: MetroSamples, tree) -> dict:
     """:func:`_stats` of the squared distances of ``samples`` to the mesh of ``grid`` (``tree()``
-    for the far ones), measured a chunk at a time, each chunk in its own cell order. Above one
-    chunk the distances are not kept: their sums are numpy's pairwise sums of the whole array,
-    streamed (``pairwise_sum``), so the statistics are the same floats."""
-    n = len(samples)
-    if n <= SAMPLE_CHUNK:
-        points = samples.points()
-        return _stats(_exact_squared_distances(grid, points, grid.order(points), tree))
-    sum_d2, sum_d, top = PairwiseSum(n), PairwiseSum(n), -np.inf
-    for points in samples.chunks(SAMPLE_CHUNK):
-        d2 = _exact_squared_distances(grid, points, grid.order(points), tree)
-        sum_d2.add(d2)
-        d = np.sqrt(np.maximum(d2, 0.0, out=d2), out=d2)
-        sum_d.add(d)
-        top = max(top, float(d.max()))
-    return {"rms": float(np.sqrt(sum_d2.total() / n)), "max": top, "mean": sum_d.total() / n}
+    for the far ones), measured ``SAMPLE_CHUNK`` at a time, each chunk in its own cell order."""
+    chunks = (_exact_squared_distances(grid, points, grid.order(points), tree)
+              for points in samples.chunks(SAMPLE_CHUNK))
+    return _stats(chunks, len(samples))
 
 
 # -- engine "pymeshlab" ----------------------------------------------------------------------
