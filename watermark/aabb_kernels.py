@@ -132,7 +132,9 @@ def build_tree(v, faces, rank):
     axis each inner node split along. Node 0 is the root; 2 m - 1 nodes for m faces.
 
     A node's faces are a run of ``elements``; their boxes (``fbox``) move with them, so a node's box
-    is a sequential scan, and the split is a stable partition of the run by rank."""
+    is a sequential scan. The split partitions the run in place by rank (libigl keeps the faces'
+    order on each side; the tree does not depend on it: a node's box, longest axis and median
+    rank are functions of its set of faces), so no buffer of half the faces is needed."""
     m = faces.shape[0]
     n_nodes = 2 * m - 1
     box = np.empty((n_nodes, 6))
@@ -142,8 +144,6 @@ def build_tree(v, faces, rank):
     fbox = np.empty((m, 6))
     for f in range(m):
         _face_box(v, faces, f, fbox, f)
-    scratch = np.empty(m // 2 + 1, np.int32)  # the right part: at most half a node's faces
-    scratch_box = np.empty((m // 2 + 1, 6))
     sel = np.empty(m, np.int32)
     stack = np.empty((_DEPTH, 3), np.int64)  # node, first element, end (the tree is balanced)
     stack[0, 0], stack[0, 1], stack[0, 2] = 0, 0, m
@@ -166,21 +166,20 @@ def build_tree(v, faces, rank):
         sel[:n] = elements[s:e]
         select_by_key(sel, rank, axis, 0, n, (n - 1) // 2)
         med = rank[sel[(n - 1) // 2], axis]  # ranks are distinct: one median
-        nl = 0
-        nr = 0
-        for k in range(s, e):  # the left part keeps the elements' order, so does the right
-            f = elements[k]
-            if rank[f, axis] <= med:
-                elements[s + nl] = f
-                fbox[s + nl] = fbox[k]
-                nl += 1
-            else:
-                scratch[nr] = f
-                scratch_box[nr] = fbox[k]
-                nr += 1
-        for k in range(nr):
-            elements[s + nl + k] = scratch[k]
-            fbox[s + nl + k] = scratch_box[k]
+        i, j = s, e - 1
+        while True:  # ranks <= med to the front, the others to the back, each face's box with it
+            while i <= j and rank[elements[i], axis] <= med:
+                i += 1
+            while i <= j and rank[elements[j], axis] > med:
+                j -= 1
+            if i >= j:
+                break
+            elements[i], elements[j] = elements[j], elements[i]
+            for c in range(6):
+                fbox[i, c], fbox[j, c] = fbox[j, c], fbox[i, c]
+            i += 1
+            j -= 1
+        nl = i - s
         node[nd, 0] = used
         used += 2
         stack[sp, 0], stack[sp, 1], stack[sp, 2] = used - 1, s + nl, e

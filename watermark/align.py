@@ -29,17 +29,28 @@ ICP_SAMPLES = 4000
 
 
 def surface_moments(mesh: Mesh):
-    """Area-weighted centroid, principal axes (rows, third-moment signed) and RMS radius of the surface."""
-    p = mesh.vertices[mesh.faces]
+    """Area-weighted centroid, principal axes (rows, third-moment signed) and RMS radius of the surface.
+
+    The face centres are ``vertices[faces].mean(axis=1)``'s floats, ((a + b) + c) / 3, and the
+    products are made in place: two (faces, 3) arrays at a time, not a (faces, 3, 3) one and five
+    more (1.5 GB less on an 8 M-face subdivided copy)."""
+    v, f = mesh.vertices, mesh.faces
     w = mesh.face_areas
     w = w / w.sum()
-    centres = p.mean(axis=1)
-    c = w @ centres
-    d = centres - c
-    cov = (d * w[:, None]).T @ d
+    d = v[f[:, 0]]
+    d += v[f[:, 1]]
+    d += v[f[:, 2]]
+    d /= 3.0  # the face centres
+    c = w @ d
+    d -= c  # centred
+    weighted = d * w[:, None]
+    cov = weighted.T @ d
     evals, evecs = np.linalg.eigh(cov)
     axes = evecs[:, ::-1].T.copy()
-    third = (w[:, None] * (d @ axes.T) ** 3).sum(axis=0)
+    cubed = np.matmul(d, axes.T, out=weighted)
+    cubed **= 3
+    cubed *= w[:, None]
+    third = cubed.sum(axis=0)
     axes[third < 0] *= -1
     if np.linalg.det(axes) < 0:  # keep a rotation: flip the axis with the weakest sign evidence
         axes[np.argmin(np.abs(third))] *= -1

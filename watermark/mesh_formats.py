@@ -7,6 +7,7 @@ exactly in PLY (``double`` properties), OBJ and OFF (``%.17g``); STL is float32 
 """
 from __future__ import annotations
 
+import gc
 import itertools
 import re
 import struct
@@ -328,10 +329,20 @@ def _read_with_trimesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
     if not isinstance(loaded, trimesh.Trimesh):
         raise MeshError(f"{path}: holds no triangle mesh")
     v = np.asarray(loaded.vertices, dtype=np.float64).reshape(-1, 3)
-    f = np.asarray(loaded.faces).reshape(-1, 3)
+    f = np.asarray(loaded.faces).reshape(-1, 3).astype(np.int64)
+    del loaded
+    if len(f) > _COLLECT_FROM_FACES:
+        # a Trimesh is a web of reference cycles (its visuals, caches and queries point back to it):
+        # its colours and caches, about 0.3 GB a million vertices, would wait for the next full collection
+        gc.collect()
     if f.size == 0:
         raise MeshError(f"{path}: the mesh has no faces (a point cloud is not a mesh)")
-    return v, f.astype(np.int64)
+    return v, f
+
+
+#: Collect the garbage after reading a file of more faces than this with trimesh (a full
+#: collection takes about 0.1 s).
+_COLLECT_FROM_FACES = 250_000
 
 
 def write_text_mesh(v: np.ndarray, f: np.ndarray, path: Path, suffix: str) -> None:

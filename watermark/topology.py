@@ -40,10 +40,16 @@ def cached(mesh: Mesh, key, build, freeze=None):
     return cache[key]
 
 
-def clear_cache(mesh: Mesh) -> None:
-    """Drop everything ``cached`` on ``mesh``: the neighbourhood matrices (about 0.3 GB per million
-    vertices), the Metro samples and AABB tree of ``bench.metrics.distance``."""
-    mesh.__dict__.pop(_CACHE, None)
+def clear_cache(mesh: Mesh, keys=None) -> None:
+    """Drop what is ``cached`` on ``mesh``: everything (the neighbourhood matrices, about 0.3 GB per
+    million vertices; the Metro samples and search structures of ``bench.metrics.distance``), or
+    only the entries whose key ``keys(key)`` holds for."""
+    if keys is None:
+        mesh.__dict__.pop(_CACHE, None)
+        return
+    cache = mesh.__dict__.get(_CACHE, {})
+    for key in [k for k in cache if keys(k)]:
+        del cache[key]
 
 
 def _frozen(m: sp.csr_matrix) -> sp.csr_matrix:

@@ -46,3 +46,12 @@ def measure(names, reference: Mesh, other: Mesh) -> dict[str, float]:
             known["msdm"] = float(msdm(reference.vertices, reference.faces, other.vertices, other.faces,
                                        prep_ref=prep)["msdm"])
     return {n: known[n] for n in names if n in known}
+
+
+def release(reference: Mesh) -> None:
+    """Drop the Metro samples and search structures ``measure`` keeps with a large ``reference``
+    (``bench.metrics.distance.release``): the sweep calls it on the original once the embedding is
+    measured, since the attacks are measured against the watermarked copy."""
+    from .distance import release as release_distance
+
+    release_distance(reference)

@@ -61,7 +61,7 @@ import math
 import numpy as np
 
 from watermark.mesh import Mesh
-from watermark.topology import cached
+from watermark.topology import cached, clear_cache
 
 from .closest_point import CellGrid, FaceTree, njit  # njit is None without numba: ``grid`` is ``igl`` then
 from .pairwise_sum import PairwiseSum
@@ -329,7 +329,23 @@ def _sample_order(mesh: Mesh, samples: np.ndarray, grid: CellGrid) -> np.ndarray
 
 
 def _tree(mesh: Mesh) -> FaceTree:
+    """The reference's face tree: cached with it up to ``INLINE_GRID_FACES`` faces; a larger one
+    is built for each call that needs it (about a second a million faces, against the 300 MB a
+    million faces that keeping it would cost; only a far copy needs it)."""
+    if mesh.n_faces > INLINE_GRID_FACES:
+        return FaceTree(mesh.vertices, mesh.faces)
     return cached(mesh, "metro_tree", lambda: FaceTree(mesh.vertices, mesh.faces), freeze=lambda t: t)
+
+
+def release(mesh: Mesh) -> None:
+    """Drop the samples and search structures kept with a reference of more than
+    ``INLINE_GRID_FACES`` faces (0.3 GB a million faces); a smaller one keeps them (tens of
+    milliseconds to rebuild, and every method setting and key of a model measures against it)."""
+    if mesh.n_faces > INLINE_GRID_FACES:
+        clear_cache(mesh, lambda key: (key[0] if isinstance(key, tuple) else key) in _CACHED)
+
+
+_CACHED = ("metro_samples", "metro_order", "metro_grid", "metro_tree")
 
 
 def _exact_squared_distances(grid: CellGrid, points: np.ndarray, order: np.ndarray, tree) -> np.ndarray:
@@ -346,7 +362,8 @@ def _exact_squared_distances(grid: CellGrid, points: np.ndarray, order: np.ndarr
 def _two_way_distances_grid(a: Mesh, b: Mesh, n_target: int) -> tuple[dict, dict]:
     """As :func:`_two_way_distances_igl` (the same floats), by the bounded grid search.
 
-    ``a``'s grid and face tree (built only if some sample needs it) are cached with ``a``, and so
+    ``a``'s grid and face tree (built only if some sample needs it; the tree is kept up to
+    ``INLINE_GRID_FACES`` faces, ``_tree``) are cached with ``a``, and so
     are its samples and their cell order when the budget is at most ``SAMPLE_CHUNK``; ``b``'s grid
     (and tree, if needed) are built per call. A larger budget (a large or a subdivided mesh) is
     sampled and measured ``SAMPLE_CHUNK`` samples at a time, in both directions, and nothing of it
@@ -361,7 +378,7 @@ def _two_way_distances_grid(a: Mesh, b: Mesh, n_target: int) -> tuple[dict, dict
     else:
         fwd_stats = _chunked_stats(grid_b, MetroSamples(a, n_target), tree_b)
     del grid_b, tree_b  # the backward direction needs only a's
-    return fwd_stats, _chunked_stats(grid_a, MetroSamples(b, n_target), lambda: _tree(a))
+    return fwd_stats, _chunked_stats(grid_a, MetroSamples(b, n_target), functools.cache(lambda: _tree(a)))
 
 
 def _chunked_stats(grid: CellGrid, samples: MetroSamples, tree) -> dict:

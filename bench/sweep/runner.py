@@ -32,6 +32,7 @@ from watermark.plugins import PluginSource, ensure_plugins
 from bench import metrics as metric_lib
 from .config import (SweepConfig, config_plugins, derive_keys, derive_seed, derive_wrong_keys, stable_json,
                      validated_grids)
+from .memory import return_free_memory
 
 H1, H0_UNWATERMARKED, H0_WRONG_KEY = "h1", "h0_unwatermarked", "h0_wrong_key"
 
@@ -201,6 +202,8 @@ def embed_group(group: Group, embed_metrics: list[str]) -> Embedding:
         check_embedding(method, original, watermarked, record, storage_for(".ply"))
         for name, value in metric_lib.measure(embed_metrics, original, watermarked).items():
             base_row[f"embed_{name}"] = value
+        metric_lib.release(original)  # a large original's grid: the attacks are measured against the watermarked copy
+        return_free_memory()
         base_row["t_embed_s"] = time.perf_counter() - t0  # with the self-check and the embedding's metrics
     except Exception as exc:
         return Embedding(base_row, error=f"embed: {_one_line(exc)}")
@@ -258,6 +261,7 @@ def run_cells(group: Group, cells: list[Cell], embedding: Embedding, attack_metr
         if on_cell is not None:
             on_cell(index, cell, rows[first:], attacked)
         attacked = None  # not alive through the next cell's attack (a subdivided copy: a GB a million vertices)
+        return_free_memory()
     return rows
 
 
