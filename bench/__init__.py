@@ -12,9 +12,13 @@ The package is in layers, one subpackage each (``docs/architecture.md``): ``benc
 ``bench.report`` (tables, plots, statistics, leaderboard, renderings, the paper's figures), and at
 the top the entry points ``bench.api``, ``bench.offline``, ``bench.paper`` and ``bench.cli``.
 
-Names are imported on first use, so ``import bench`` (and the command line) stays fast.
+Names are imported on first use, so ``import bench`` (and the command line) stays fast; only
+``watermark`` is imported at once, so that numpy comes with its AVX-512 loops off
+(``watermark.portable_floats``: the same floats on every x86-64 machine).
 """
 from __future__ import annotations
+
+import watermark  # noqa: F401 (first, before anything imports numpy)
 
 _API = {
     "run_sweep": "api", "run": "api", "SweepResult": "api",

@@ -37,7 +37,11 @@ def checkout(rev: str):
 
 
 def env_with(path: str | Path | None, extra: dict | None = None) -> dict:
-    env = dict(os.environ)
+    """The child's environment. It keeps numpy off its AVX-512 loops (``watermark.portable_floats``)
+    for every revision, also one from before that module, so that both run the same loops."""
+    from watermark.portable_floats import portable_setting
+
+    env = dict(portable_setting(), **os.environ)
     if path:
         env["PYTHONPATH"] = os.pathsep.join([str(path)] + [p for p in [env.get("PYTHONPATH")] if p])
     env.update(extra or {})

@@ -1,3 +1,5 @@
+import watermark  # noqa: F401 (first, before numpy: its AVX-512 loops off, watermark.portable_floats)
+
 from pathlib import Path
 
 import pytest
