@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import gc
+import os
 import sys
 
 import numpy as np
@@ -85,8 +86,6 @@ def test_a_large_file_read_through_trimesh_leaves_no_trimesh_to_collect(tmp_path
 
 def _rss_bytes() -> int:
     with open("/proc/self/statm") as fh:
-        import os
-
         return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 

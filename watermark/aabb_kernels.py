@@ -6,8 +6,8 @@ nopython, no fast-math: IEEE double in source order).
   ``(p - c).squaredNorm()``, the same operations in the same order;
 - ``build_tree``: ``igl::AABB::init`` (libigl v2.6, ``AABB.cpp``): the faces' barycentres ranked per
   axis; a node takes the box of its faces' corners, splits along the box's longest axis (the first
-  on a tie) at the median rank, ``(n + 1) // 2`` faces to the left child in their order, and a
-  single face makes a leaf;
+  on a tie) at the median rank, ``(n + 1) // 2`` faces to the left child (libigl keeps their order;
+  the tree does not depend on it), and a single face makes a leaf;
 - ``refit``: the boxes of moved vertices, and whether ``build_tree`` would build the same nodes;
 - ``query``: ``igl::AABB::squared_distance`` for every point: the same recursion (a child whose box
   contains the point first, left before right, then the children by exterior distance, the right

@@ -33,7 +33,7 @@ def surface_moments(mesh: Mesh):
 
     The face centres are ``vertices[faces].mean(axis=1)``'s floats, ((a + b) + c) / 3, and the
     products are made in place: two (faces, 3) arrays at a time, not a (faces, 3, 3) one and five
-    more (1.5 GB less on an 8 M-face subdivided copy)."""
+    more (``align_to_original`` +0.83 GiB instead of +1.55 on an 8 M-face subdivided copy)."""
     v, f = mesh.vertices, mesh.faces
     w = mesh.face_areas
     w = w / w.sum()

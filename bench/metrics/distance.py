@@ -316,9 +316,15 @@ def _stats(d2_chunks, n: int) -> dict:
 # -- engine "grid": bounded search over a cell grid, then a tree (bench.metrics.closest_point) ----
 
 
+def _small(mesh: Mesh) -> bool:
+    """A reference of at most ``INLINE_GRID_FACES`` faces: inline grid listings, its face tree kept,
+    nothing released (``_grid``, ``_tree``, ``release``)."""
+    return mesh.n_faces <= INLINE_GRID_FACES
+
+
 def _grid(mesh: Mesh) -> CellGrid:
     """The reference's grid, cached with it: with inline listings up to ``INLINE_GRID_FACES``."""
-    inline = mesh.n_faces <= INLINE_GRID_FACES
+    inline = _small(mesh)
     return cached(mesh, "metro_grid", lambda: CellGrid(mesh.vertices, mesh.faces, inline=inline), freeze=lambda g: g)
 
 
@@ -332,20 +338,21 @@ def _tree(mesh: Mesh) -> FaceTree:
     """The reference's face tree: cached with it up to ``INLINE_GRID_FACES`` faces; a larger one
     is built for each call that needs it (about a second a million faces, against the 300 MB a
     million faces that keeping it would cost; only a far copy needs it)."""
-    if mesh.n_faces > INLINE_GRID_FACES:
+    if not _small(mesh):
         return FaceTree(mesh.vertices, mesh.faces)
     return cached(mesh, "metro_tree", lambda: FaceTree(mesh.vertices, mesh.faces), freeze=lambda t: t)
+
+
+#: The names of what is cached with a reference (a name, or a tuple whose first item is the name).
+_CACHED = ("metro_samples", "metro_order", "metro_grid", "metro_tree")
 
 
 def release(mesh: Mesh) -> None:
     """Drop the samples and search structures kept with a reference of more than
     ``INLINE_GRID_FACES`` faces (0.3 GB a million faces); a smaller one keeps them (tens of
     milliseconds to rebuild, and every method setting and key of a model measures against it)."""
-    if mesh.n_faces > INLINE_GRID_FACES:
+    if not _small(mesh):
         clear_cache(mesh, lambda key: (key[0] if isinstance(key, tuple) else key) in _CACHED)
-
-
-_CACHED = ("metro_samples", "metro_order", "metro_grid", "metro_tree")
 
 
 def _exact_squared_distances(grid: CellGrid, points: np.ndarray, order: np.ndarray, tree) -> np.ndarray:
