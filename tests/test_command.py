@@ -74,7 +74,7 @@ def test_tool_failures_raise_tool_error_with_its_stderr(bunny):
 
 FAILING = {
     "fail-exit": {"extract": "sh -c 'echo extract exploded >&2; exit 3'"},
-    "fail-timeout": {"extract": "sleep 5", "timeout_s": 0.5},
+    "fail-timeout": {"extract": "sleep 600", "timeout_s": 0.5},  # clock: ok (a tool that never answers)
     "fail-json": {"extract": "echo not-json-at-all"},
     "fail-bits": {"extract": "echo '{\"bits\": \"0101\"}'"},
     "fail-nomesh": {"embed": "true"},

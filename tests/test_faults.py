@@ -13,7 +13,6 @@ import io
 import multiprocessing
 import os
 import signal
-import time
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +24,7 @@ from bench.cli import main
 from bench.sweep.config import load_config
 from bench.sweep.runner import make_plan
 from bench.sweep.driver import execute
+from gate import take_ticket, wait_for
 from watermark import mesh as mesh_mod
 from watermark.errors import MeshmarkError
 from watermark.mesh import Mesh, load_mesh, save_mesh
@@ -57,14 +57,23 @@ def _fault(mesh: Mesh, rng, kind: str) -> Mesh:
     return mesh
 
 
-def _die(mesh: Mesh, rng, how: str, below: int, nap: float) -> Mesh:
-    """In a worker process, end it abruptly when the mesh has fewer than ``below`` vertices;
-    on a larger mesh, sleep ``nap`` seconds (so that its group is surely still running)."""
+def _die(mesh: Mesh, rng, how: str, below: int, hold: str) -> Mesh:
+    """In a worker process, end it abruptly when the mesh has fewer than ``below`` vertices.
+
+    With ``hold`` (a folder), the two meet at a known point instead of racing (issue 34): the first
+    cell on a larger mesh writes ``hold/held`` and waits there until its worker is terminated (the
+    pool stops every worker when one dies), a later one passes; the small mesh's cell dies only once
+    ``held`` exists, so the other group is surely running when its worker dies."""
+    folder = Path(hold) if hold else None
     if mesh.n_vertices >= below:
-        time.sleep(nap)
+        if folder is not None and take_ticket(folder) == 0:
+            (folder / "held").touch()
+            wait_for(lambda: False, "the worker holding the larger mesh was not terminated", timeout=100)
         return mesh
     if os.getpid() == PARENT_PID:
         raise RuntimeError("test_die runs in the test process; not killing it")
+    if folder is not None:
+        wait_for((folder / "held").exists, "the larger mesh's cell never reached the gate", timeout=100)
     if how == "exit":
         os._exit(17)
     os.kill(os.getpid(), signal.SIGKILL)
@@ -78,7 +87,7 @@ def fault_attacks():
         ("test_fault", _fault, (Param("kind", "str", "runtime", "how to fail"),)),
         ("test_die", _die, (Param("how", "str", "exit", "os._exit or SIGKILL", choices=("exit", "kill")),
                             Param("below", "int", 1000, "die on meshes with fewer vertices"),
-                            Param("nap", "float", 0.0, "seconds to sleep on the other meshes", low=0))),
+                            Param("hold", "str", "", "a folder where the two groups meet (empty: none)"))),
     ):
         if name not in ATTACKS:
             attack(name, params=params, family="fault")(func)
@@ -239,9 +248,12 @@ FIX_BROKEN_POOL = (
 
 @needs_fork
 def test_dead_worker_does_not_take_other_groups_down(tmp_path):
-    # the cow's group sleeps 1.5 s in its first cell: it is running when the other worker dies
-    cfg, plan = _plan(_config(tmp_path, DIE % "kill, nap: 1.5", models=TWO_MODELS))
+    # the cow's first cell is held running while the other worker dies (a meeting point, not a nap)
+    hold = tmp_path / "hold"
+    hold.mkdir()
+    cfg, plan = _plan(_config(tmp_path, DIE % f"kill, hold: '{hold}'", models=TWO_MODELS))
     rows = _execute_with_deadline(plan, cfg, jobs=2)
+    assert (hold / "held").exists() and (hold / "ticket-1").exists()  # held in the first pool, passed alone
     cow = [r for r in rows if r["model"] == "pymeshlab:cow"]
     assert [r["status"] for r in cow] == ["ok"] * 3, [r.get("error") for r in cow]
 

@@ -3,7 +3,7 @@
 Every finished cell is durable as soon as it finishes; a resumed run skips the stored cells (a
 fully stored group is not even embedded), reruns exactly the cells whose inputs changed, retries
 error cells, and writes the same CSV (timing columns aside) as an uninterrupted run, also after
-the run was killed with SIGKILL at a random moment.
+the run was killed with SIGKILL mid-sweep (held there by the test-only gate, tests/gate.py).
 """
 from __future__ import annotations
 
@@ -14,7 +14,6 @@ import signal
 import stat
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -27,6 +26,7 @@ from bench.sweep.results import rows_to_csv
 from bench.sweep.results import COLUMNS, TIMING_COLUMNS
 from bench.sweep.runner import make_plan
 from bench.sweep.driver import execute
+from gate import wait_for
 
 MESHMARK = Path(sys.executable).with_name("meshmark")
 
@@ -274,39 +274,52 @@ def test_save_meshes(tmp_path, monkeypatch):
     assert len(spy.cells()) == 1 and victim.is_file()
 
 
-# -- SIGKILL at a random moment, restart ----------------------------------------------------------
-KILL_CONFIG = (CONFIG.replace("[0.002, 0.004]", "[0.001, 0.002, 0.003, 0.004, 0.005, 0.006]")
-               .replace("attack_metrics: []", "attack_metrics: [mrms]").replace("unwatermarked: true", "unwatermarked: false"))
-KILL_CELLS = 2 * (1 + 6 * 2)
+# -- SIGKILL mid-sweep, restart ---------------------------------------------------------------------
+GATE_PLUGIN = Path(__file__).resolve().parent / "gate.py"  # registers test_gate in the meshmark subprocesses
+#: the 4th gate cell (tests/gate.py) holds its worker: the kill always lands mid-sweep
+KILL_CONFIG = (CONFIG.replace("name: resume\n", f"name: resume\nplugins: [{str(GATE_PLUGIN)!r}]\n")
+               .replace("  - name: noise_uniform\n", "  - name: test_gate\n    levels: {pass_first: 3, delay: DELAY}\n  - name: noise_uniform\n")
+               .replace("[0.002, 0.004]", "[0.001, 0.002, 0.003, 0.004, 0.005, 0.006]")
+               .replace("unwatermarked: true", "unwatermarked: false"))
+#: instant cells (no metric, no delay) and slow ones (a metric on every cell, the gate's cells 0.5 s)
+KILL_COSTS = {"instant": ("0.0", "attack_metrics: []"), "slow": ("0.5", "attack_metrics: [mrms]")}
+KILL_CELLS = 2 * (1 + 2 + 6 * 2)  # 2 settings x (none + the gate's 2 trials + 6 levels x 2 trials)
 
 
 def _stored(out: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in (out / "cells").rglob("*.json")} if (out / "cells").is_dir() else {}
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not MESHMARK.exists(), reason="the meshmark console script is not installed")
-def test_sigkill_and_restart_loses_and_duplicates_nothing(tmp_path):
-    cfg = _cfg(tmp_path, KILL_CONFIG)
-    clean = tmp_path / "clean"
-    assert main(["run", str(cfg), "--out", str(clean), "--quiet"]) == 0
+@pytest.mark.parametrize("cost", sorted(KILL_COSTS))
+def test_sigkill_and_restart_loses_and_duplicates_nothing(tmp_path, monkeypatch, cost):
+    delay, metrics = KILL_COSTS[cost]
+    cfg = _cfg(tmp_path, KILL_CONFIG.replace("DELAY", delay).replace("attack_metrics: []", metrics))
+    gate = tmp_path / "gate"
+    gate.mkdir()
+    monkeypatch.setenv("MESHMARK_TEST_GATE", str(gate))
     out = tmp_path / "killed"
     argv = [str(MESHMARK), "run", str(cfg), "--out", str(out), "--jobs", "2", "--quiet"]
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
-    deadline = time.monotonic() + 120
     try:
-        while len(_stored(out)) < 3 and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.01)
+        wait_for(lambda: any(gate.glob("held-*")) and len(_stored(out)) >= 3,
+                 "a cell held at the gate with 3 cells stored", proc=proc)
+    finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the run and its worker processes, mid-sweep
-    except ProcessLookupError:
-        pass
-    proc.wait(timeout=30)
+        proc.wait(timeout=60)
     before = _stored(out)
-    assert 3 <= len(before) < KILL_CELLS, "the run finished before it could be killed"
+    assert 3 <= len(before) < KILL_CELLS
     assert not (out / "results.csv").exists()
-    resumed = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    (gate / "open").touch()
+    resumed = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert resumed.returncode == 0, resumed.stderr
     assert f"{len(before)} cell(s) already in" in resumed.stderr  # none lost
     assert f"ran {KILL_CELLS - len(before)} cell(s)" in resumed.stderr  # none run twice
     after = _stored(out)
     assert len(after) == KILL_CELLS and all(after[k] == v for k, v in before.items())
+    clean = tmp_path / "clean"  # the same sweep, never interrupted (the gate is open)
+    done = subprocess.run([str(MESHMARK), "run", str(cfg), "--out", str(clean), "--jobs", "2", "--quiet"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
     assert _file_csv(out / "results.csv") == _file_csv(clean / "results.csv")

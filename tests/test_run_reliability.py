@@ -18,7 +18,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -26,6 +25,7 @@ import pytest
 from bench.cli import main
 from bench.sweep.results import TIMING_COLUMNS, atomic_write, safe_name
 from bench.sweep.store import LOCK_NAME, OutputLock, StoreWarning
+from gate import wait_for
 
 VENV_BIN = Path(sys.executable).parent
 
@@ -63,10 +63,10 @@ def _meshmark(*args, **kw):
 def test_a_second_run_on_the_same_folder_is_refused_naming_the_first(tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()
-    holder = subprocess.Popen([sys.executable, "-c", (
-        "import sys, time; from bench.sweep.store import OutputLock\n"
-        f"with OutputLock({str(out)!r}):\n    print('held', flush=True); time.sleep(60)\n")],
-        stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen([sys.executable, "-c", (  # holds the lock until the test kills it
+        "import sys; from bench.sweep.store import OutputLock\n"
+        f"with OutputLock({str(out)!r}):\n    print('held', flush=True); sys.stdin.read()\n")],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"
         assert main(["run", str(_config(tmp_path)), "--out", str(out), "--quiet"]) == 2
@@ -143,33 +143,61 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+GATE_PLUGIN = Path(__file__).resolve().parent / "gate.py"  # registers test_gate in the meshmark subprocesses
+#: the cells of the signal test: instant ones, and ones that take a while (delay, and a metric)
+CELL_COSTS = {"instant": (0.0, ""), "slow": (0.5, "mrms")}
+
+
+def gated_config(tmp_path: Path, pass_first: int, trials: int, delay: float = 0.0, metric: str = "",
+                 method: str = "cho2007_mean") -> Path:
+    """The reliability config with the test-only gate (tests/gate.py) as its random attack:
+    ``pass_first`` gate cells pass, the next one holds its worker until the test opens the gate."""
+    cfg = _config(tmp_path, trials=trials, method=method, metric=metric)
+    cfg.write_text(cfg.read_text()
+                   .replace("name: rel\n", f"name: rel\nplugins: [{str(GATE_PLUGIN)!r}]\n")
+                   .replace("  - name: noise_uniform\n    levels: {amplitude: [0.001]}\n",
+                            f"  - name: test_gate\n    levels: {{pass_first: {pass_first}, delay: {delay}}}\n"))
+    return cfg
+
+
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc to find the worker processes")
+@pytest.mark.parametrize("cost", sorted(CELL_COSTS))
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
-def test_a_signal_stops_the_workers_keeps_the_cells_and_the_rerun_resumes(tmp_path, sig, code):
-    cfg = _config(tmp_path, trials=150, method="average_normal", metric="mrms")
-    cfg.write_text(cfg.read_text().replace("params: {n_bits: 16}", "params: {n_bits: 0}"))
+def test_a_signal_stops_the_workers_keeps_the_cells_and_the_rerun_resumes(tmp_path, monkeypatch, sig, code, cost):
+    # The gate holds the 4th gate cell, so the signal arrives while a cell runs, however fast the
+    # cells are (issue 34: an ungated 151-cell sweep once finished before the signal was sent).
+    delay, metric = CELL_COSTS[cost]
+    gate = tmp_path / "gate"
+    gate.mkdir()
+    monkeypatch.setenv("MESHMARK_TEST_GATE", str(gate))
+    cfg = gated_config(tmp_path, pass_first=3, trials=20, delay=delay, metric=metric)
     out = tmp_path / "out"
     proc = _meshmark("run", str(cfg), "--out", str(out), "--jobs", "2", "--quiet")
-    deadline = time.time() + 240
-    while time.time() < deadline and len(list((out / "cells").glob("*/*.json"))) < 2:
-        assert proc.poll() is None, proc.communicate()
-        time.sleep(0.2)
-    kids = _children(proc.pid)
-    assert kids, "the run has no worker processes"
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
+    try:
+        wait_for(lambda: any(gate.glob("held-*")) and len(list((out / "cells").glob("*/*.json"))) >= 2,
+                 "a cell held at the gate with two cells stored", proc=proc)
+        kids = _children(proc.pid)
+        assert kids, "the run has no worker processes"
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
     assert proc.returncode == code, err
     last = err.strip().splitlines()[-1]
     assert last.startswith(f"meshmark: interrupted by {sig.name}; the finished cells are stored in ")
     assert "run the same command again to resume" in last and "Traceback" not in err
-    time.sleep(0.5)
-    assert not [k for k in kids if _alive(k)], "orphan worker processes"
+    wait_for(lambda: not [k for k in kids if _alive(k)], "the workers end (no orphan)", timeout=60)
     stored = len(list((out / "cells").glob("*/*.json")))
     assert stored >= 2 and not (out / "results.csv").exists()
+    (gate / "open").touch()
     again = subprocess.run([str(VENV_BIN / "meshmark"), "run", str(cfg), "--out", str(out), "--jobs", "2", "--quiet"],
                            capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stderr
-    assert f"{stored} cell(s) already in" in again.stderr or "cell(s) already in" in again.stderr
+    assert f"{stored} cell(s) already in" in again.stderr, again.stderr
+    assert f"ran {1 + 20 - stored} cell(s)" in again.stderr, again.stderr
 
 
 # -- a full disk -------------------------------------------------------------------------------------------
