@@ -11,15 +11,19 @@ holds. Uncalibrated settings form one league of their own, with a note that its 
 at equal distortion.
 
 Within a league, per target, model and **track** (blind / non-blind x zero-bit / multi-bit), a
-setting's **error** is the mean BER (``1 - rho`` for a zero-bit setting: 0 = perfect, 1 = no
-correlation, 2 = inverted) over the geometry attacks (``bench.report.run_report.GEOMETRY_FAMILIES``),
+setting's **error** is the mean BER over the geometry attacks (``bench.report.run_report.GEOMETRY_FAMILIES``);
+for a zero-bit setting ``1 - TPR@1%FPR`` when the run has null-hypothesis rows (the threshold from
+the setting's null rows, ``bench.report.league_detection``), else ``1 - rho`` (0 = perfect, 1 = no
+correlation, 2 = inverted; a note says that it ignores false positives),
 every level weighted alike, the "average over geometry attacks" row of the report's robustness
 table; the per-family columns average the same level means within a family. Each comes with a 95 %
 bootstrap interval, and ranks admit ties decided by a paired test (``bench.report.league_ranking``,
 ``bench.report.ranking_stats``). With several targets, the settings of a method form a trade-off
 curve (error against embedding distortion), drawn with the non-dominated front and ranked by its
 area. Beside the error: embedding d_MRMS and MSDM2, capacity, embedding and extraction time
-(``bench.report.run_report.baseline``).
+(``bench.report.run_report.baseline``); with null rows, each setting's FPR at its own threshold
+(unwatermarked and wrong key), a multi-bit setting's wrong-key BER, TPR at 1 % and 0.1 % FPR, and
+a flag on a setting whose detection does not depend on its key.
 
 Deviation from Wang et al. 2010: the benchmark reports per-attack tables and leaves the
 aggregation to the reader; the single geometry average used for the ranking is ours (the same
@@ -49,8 +53,9 @@ from bench.sweep.protocol import differences as protocol_differences
 from bench.sweep.protocol import fingerprint, from_manifest
 from bench.sweep.results import atomic_write, read_results
 
-from . import league_ranking, stats
-from .leaderboard_text import ERROR_LINE, STATS_LINE, league_blocks, to_markdown, to_tex
+from . import league_detection, league_ranking, stats
+from .leaderboard_text import (DETECTION_LINE, ERROR_LINE, STATS_LINE, has_null, league_blocks, to_markdown,
+                               to_tex)
 from .run_report import GEOMETRY_FAMILIES, baseline, prepare, robustness, winners
 
 UNCALIBRATED = "uncalibrated"
@@ -161,12 +166,16 @@ def pool(sources: list[Source], pooled: bool = False) -> pd.DataFrame:
         target = pd.Series([float(calib[lb]["target"]) if lb in calib and "target" in calib[lb] else t
                             for lb, t in zip(d["method_label"], target)], index=d.index, dtype=float)
         d["calib_target"] = target
-        d["calib_metric"] = [None if pd.isna(t) else (calib.get(lb) or {}).get("metric", "unknown")
-                             for lb, t in zip(d["method_label"], target)]
-        d["calib_param"] = [calib[lb].get("param", "alpha") if lb in calib else None for lb in d["method_label"]]
+        # the league from this list, not from the column: pandas 3 stores the column as its string
+        # dtype, where a missing metric reads back as NaN, not None
+        metrics = [None if pd.isna(t) else (calib.get(lb) or {}).get("metric", "unknown")
+                   for lb, t in zip(d["method_label"], target)]
+        d["calib_metric"] = pd.Series(metrics, index=d.index, dtype=object)
+        d["calib_param"] = pd.Series([calib[lb].get("param", "alpha") if lb in calib else None
+                                      for lb in d["method_label"]], index=d.index, dtype=object)
         d["protocol"] = prints[gi]
         tag = f"#{gi}" if len(prints) > 1 else ""
-        d["league"] = [(UNCALIBRATED if m is None else m) + tag for m in d["calib_metric"]]
+        d["league"] = [(UNCALIBRATED if m is None else m) + tag for m in metrics]
         d["method_label"] = [f"{lb} ({s.name})" if len(owners.get(lb, ())) > 1 else lb for lb in d["method_label"]]
         frames.append(d)
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
@@ -225,6 +234,7 @@ def leagues(sources: list[Source], pooled: bool = False) -> list[League]:
                          f"({', '.join(f'{s}: {n}' for s, n in per.items())}; first: {first[:300]}).")
         if r.empty:
             notes.append("No successful H1 row in this league: nothing to rank.")
+        notes += league_detection.notes(r)
         title = league_title(metric, targets, fp if len(prints) > 1 else None)
         out.append(League(k, title, notes, dl, r, area, metric, targets))
     return out
@@ -369,6 +379,7 @@ def write_leaderboard(dirs, out: str | Path, formats=("html", "tex", "md"), rend
         intro = [f"Runs: {', '.join(str(s.path) for s in sources)}", ERROR_LINE.format(families=", ".join(GEOMETRY_FAMILIES))
                  + " A league is one calibration metric of one protocol: methods are only compared at the same "
                  "embedding distortion. Click a column header to sort.", STATS_LINE]
+        intro += [DETECTION_LINE] if has_null(lgs) else []
         text = page(lgs, intro, [(lg, league_blocks(lg, i, target_title), wang_tables(lg)) for i, lg in enumerate(lgs)])
         written.append(atomic_write(out / "leaderboard.html", text))
     return written

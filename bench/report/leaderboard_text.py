@@ -12,13 +12,23 @@ import math
 import numpy as np
 import pandas as pd
 
+from . import league_detection as ld
 from . import ranking_stats as rs
+from . import stats
 from .league_ranking import FAMILY_COLUMNS, NOTE_ONE_TRACK
 from .run_report import GEOMETRY_FAMILIES
 
-ERROR_LINE = ("error = mean BER (1 - rho for a zero-bit setting) over the geometry attacks ({families}), every "
-              "level weighted alike; family columns: the same per family. d_MRMS in % of the bounding-box diagonal; "
-              "times in seconds. Lower error ranks higher.")
+ERROR_LINE = ("error = mean BER (for a zero-bit setting 1 - TPR@1%FPR when the run has null rows, else 1 - rho) "
+              "over the geometry attacks ({families}), every level weighted alike; family columns: the same per "
+              "family. d_MRMS in % of the bounding-box diagonal; times in seconds. Lower error ranks higher.")
+DETECTION_LINE = ("With null rows (config `null_runs`): TPR@FPR = share of the H1 rows with rho above the threshold "
+                  "that the setting's null rows (unwatermarked originals under the same attacks and wrong keys, "
+                  "pooled over every attack) put at that false-positive rate; 'per attack': the threshold from the "
+                  "null rows of the cell's own attack, shown where it differs. FPR unwatermarked / wrong key: the "
+                  "share of those null rows the setting's own detector calls detected. wrong-key BER: its BER "
+                  f"read with a wrong key (0.5 when the key matters). key: the key dependence 1 - (agreement read "
+                  f"with a wrong key) / (with the right key), agreement = rho or 1 - 2 BER; below "
+                  f"{ld.KEY_DEPENDENCE_MIN} the setting is flagged KEY-INDEPENDENT.")
 STATS_LINE = (f"Each error shows its 95 % interval [low, high]: a stratified bootstrap ({rs.RESAMPLES} resamples of "
               f"the keys x trials within every attack level, seed {rs.SEED}). Rank = 1 + the number of settings of "
               f"the same track that beat the setting in a {rs.TEST_NAME} over their common cells (same model, attack, "
@@ -42,14 +52,37 @@ def _vs_next(p, n) -> str:
     return "" if pd.isna(p) else f"p {p:.2g} (n {int(n)})"
 
 
+def _shown(r: pd.DataFrame, c: str) -> bool:
+    return c in r and bool(r[c].notna().any())
+
+
+def _key_check(dep, flagged) -> str:
+    if pd.isna(dep):
+        return ""
+    return f"KEY-INDEPENDENT ({dep:.2f})" if flagged is True else f"ok ({dep:.2f})"
+
+
 def ranking_display(r: pd.DataFrame) -> pd.DataFrame:
-    """The shown columns of one ranking block (intervals as tuples)."""
+    """The shown columns of one ranking block (intervals as tuples); with null rows, the detection
+    columns of ``bench.report.league_detection`` (a per-attack TPR only where it differs from the pooled)."""
     out = pd.DataFrame({"rank": r["rank"].astype(int), "method setting": r["method setting"]})
     out["error"] = [interval(*v) for v in zip(r["error"], r["error lo"], r["error hi"])]
+    if _shown(r, "wrong-key BER"):
+        out["wrong-key BER"] = r["wrong-key BER"].to_numpy()
+    for fpr in ld.FPRS:
+        name = f"TPR@{ld.fpr_label(fpr)}FPR"
+        for c in (name, name + " per attack"):
+            if _shown(r, c) and (c == name or not np.allclose(r[c], r[name], equal_nan=True)):
+                out[c] = [interval(*v) for v in zip(r[c], r[c + " lo"], r[c + " hi"])]
     for f in FAMILY_COLUMNS:
         if f in r and r[f].notna().any():
             out[f] = [interval(*v) for v in zip(r[f], r[f + " lo"], r[f + " hi"])]
     out["vs next"] = [_vs_next(p, n) for p, n in zip(r["p vs next"], r["n vs next"])]
+    for c in ("FPR unwatermarked", "FPR wrong key"):
+        if _shown(r, c):
+            out[c] = r[c].to_numpy()
+    if _shown(r, "key dependence"):
+        out["key"] = [_key_check(v, f) for v, f in zip(r["key dependence"], r["key-independent"])]
     for c in ("d_MRMS %", "MSDM2", "capacity", "t_embed s", "t_extract s"):
         if c in r and (r[c].notna().any() if c != "capacity" else True):
             out[c] = r[c].to_numpy()
@@ -92,6 +125,11 @@ def league_blocks(lg, i: int, target_title) -> list[tuple]:
     return out
 
 
+def has_null(lgs) -> bool:
+    """Whether any league holds null-hypothesis rows (the page then explains the detection columns)."""
+    return any(bool(lg.data["hypothesis"].isin(stats.H0_KINDS).any()) for lg in lgs)
+
+
 def _md_cell(v, fmt: str = "{:.4g}") -> str:
     if isinstance(v, tuple):
         return show_interval(v)
@@ -109,6 +147,8 @@ def markdown_table(df: pd.DataFrame) -> str:
 def to_markdown(lgs, sources, target_title) -> str:
     lines = ["# meshmark leaderboard\n", "Runs: " + ", ".join(f"`{s.path}`" for s in sources) + "\n",
              ERROR_LINE.format(families=", ".join(GEOMETRY_FAMILIES)) + "\n", STATS_LINE + "\n"]
+    if has_null(lgs):
+        lines.append(DETECTION_LINE + "\n")
     for i, lg in enumerate(lgs):
         lines.append(f"## {lg.title}\n")
         lines += [n + "\n" for n in lg.notes]
@@ -148,8 +188,8 @@ def to_tex(lgs, target_title) -> str:
             spec = "".join("l" if c in ("method setting", "method", "capacity", "vs next") else "r" for c in df.columns)
             body = [" & ".join(_tex_cell(v) for v in row) + r" \\" for row in df.itertuples(index=False)]
             parts += [r"\begin{table}[t]", r"\centering", r"\small",
-                      rf"\caption{{{tex_escape(b[3])}: error = mean BER (1 $-$ $\rho$ for zero-bit) over the geometry "
-                      rf"attacks with its 95 \% bootstrap interval, lower is better; equal ranks: the paired sign-flip "
+                      rf"\caption{{{tex_escape(b[3])}: error = mean BER (zero-bit: 1 $-$ TPR at 1 \% FPR with null rows, "
+                      rf"else 1 $-$ $\rho$) over the geometry attacks with its 95 \% bootstrap interval, lower is better; equal ranks: the paired sign-flip "
                       rf"test does not separate them at 5 \%. {note}}}",
                       rf"\begin{{tabular}}{{{spec}}}", r"\toprule",
                       " & ".join(tex_escape(c) for c in df.columns) + r" \\", r"\midrule", *body, r"\bottomrule",

@@ -2,7 +2,12 @@
 with ties, and the ranking by the area under the robustness-distortion curve.
 
 A **cell** is one H1 row of a geometry attack (``GEOMETRY_FAMILIES``): model, setting, attack,
-level, key and trial. Its error is the BER (``1 - rho`` for a zero-bit setting). A setting's
+level, key and trial. Its error is the BER for a multi-bit setting. For a zero-bit setting with
+null-hypothesis rows it is the miss ``1 - [rho > t]`` at the threshold ``t`` of FPR 1 % taken from
+its null rows, so that its error is ``1 - TPR@1%FPR`` (``bench.report.league_detection``: the
+threshold pooled over the attacks and both null kinds; TPR@0.1%FPR and the per-attack variant are
+shown beside); without null rows it is ``1 - rho``, and a note says that this ranking ignores false
+positives (a detector that fires on everything would score 0). A setting's
 error is the mean over its levels of the level means (every level weighted alike, as
 ``bench.report.run_report.robustness``): a stratified mean (``bench.report.ranking_stats``), with
 its 95 % bootstrap interval. Within one model, target and **track** (blind / non-blind x zero-bit
@@ -27,6 +32,7 @@ import pandas as pd
 
 from watermark.errors import MeshmarkError
 
+from . import league_detection as ld
 from . import ranking_stats as rs
 from . import stats
 from .run_report import GEOMETRY_FAMILIES, baseline
@@ -51,24 +57,28 @@ def blindness(method: str, params: dict) -> str:
     return "yes" if bool(blind) else "no"
 
 
-def track_name(blind: str, zero_bit: bool) -> str:
+def track_name(blind: str, zero_bit: bool, score: str | None = None) -> str:
+    """The track's name; its score (``1 - rho`` or ``1 - TPR@1%FPR`` for zero-bit) is part of it, so that
+    settings scored differently are never ranked against each other."""
     who = {"yes": "blind", "no": "non-blind"}.get(blind, "blindness unknown")
-    return f"{who}, {'zero-bit (score 1 - rho)' if zero_bit else 'multi-bit (score BER)'}"
+    return f"{who}, " + (f"zero-bit (score {score or '1 - rho'})" if zero_bit else "multi-bit (score BER)")
 
 
 def cells(d: pd.DataFrame) -> pd.DataFrame:
     """The cells of the prepared rows ``d`` with their error, ``key_index`` and ``target`` (0 when uncalibrated)."""
     h1 = d[(d["hypothesis"] == stats.H1) & (d["status"] == "ok") & d["attack_family"].isin(FAMILY_COLUMNS)]
     if h1.empty:
-        return pd.DataFrame(columns=["setting", *PAIR_ON, "attack_family", "err"])
+        return pd.DataFrame(columns=["setting", *PAIR_ON, "attack_family", "rho", "err"])
     ber = pd.to_numeric(h1["ber"], errors="coerce")
     zero_bit = ber.groupby(h1["setting"]).transform(lambda s: s.isna().all())
-    err = np.where(zero_bit, 1.0 - pd.to_numeric(h1["rho"], errors="coerce"), ber)
+    rho = pd.to_numeric(h1["rho"], errors="coerce")
+    err = np.where(zero_bit, 1.0 - rho, ber)
     key_index = h1.groupby("setting", sort=False)["key"].transform(lambda k: pd.factorize(k)[0])
     return pd.DataFrame({"setting": h1["setting"], "target": h1["calib_target"].fillna(0.0).astype(float),
                          "attack": h1["attack"], "level_label": h1["level_label"], "key_index": key_index,
                          "trial": pd.to_numeric(h1["trial"], errors="coerce").fillna(0).astype(int),
-                         "attack_family": h1["attack_family"], "err": err.astype(float)}).dropna(subset=["err"])
+                         "attack_family": h1["attack_family"], "rho": rho.astype(float),
+                         "err": err.astype(float)}).dropna(subset=["err"])
 
 
 def _strata(c: pd.DataFrame) -> np.ndarray:
@@ -156,9 +166,23 @@ def curve_name(labels) -> str:
     return common.rstrip(SEPARATORS) or " / ".join(labels)
 
 
+def _tpr_columns(row: dict, cs: pd.DataFrame, info: pd.Series) -> pd.DataFrame:
+    """A zero-bit setting with null rows: ``row`` gains TPR at each FPR (pooled, and per attack where it
+    differs) with intervals; returns its cells with the miss at 1 % FPR (pooled) as their error."""
+    geo = cs["attack_family"].isin(GEOMETRY_FAMILIES)
+    for fpr in ld.FPRS:
+        for per_attack, tag in ((False, ""), (True, " per attack")):
+            hits = cs.assign(err=1.0 - ld.misses(cs, info, fpr, per_attack))  # the same estimator on 1 - miss
+            name = f"TPR@{ld.fpr_label(fpr)}FPR{tag}"
+            row[name], row[name + " lo"], row[name + " hi"] = estimate(hits[geo])
+    return cs.assign(err=ld.misses(cs, info, ld.RANK_FPR))
+
+
 def settings_table(d: pd.DataFrame, c: pd.DataFrame) -> tuple[pd.DataFrame, dict]:
-    """One row per setting (error and families with intervals, baseline columns, track, curve)."""
+    """One row per setting (error and families with intervals, baseline columns, track, curve, and
+    with null rows the detection columns of ``bench.report.league_detection``)."""
     rows, unit = [], {}
+    det = ld.null_summary(d)
     by_setting = dict(tuple(c.groupby("setting", sort=False)))
     h1 = d[d["hypothesis"] == stats.H1]
     for s, sub in h1.groupby("setting", sort=False):
@@ -173,6 +197,14 @@ def settings_table(d: pd.DataFrame, c: pd.DataFrame) -> tuple[pd.DataFrame, dict
                "name": s.split(" / ", 1)[1], "method setting": s.split(" / ", 1)[1], "method": first["method"],
                "track": track_name(blind, zero_bit), "score": "1 - rho" if zero_bit else "BER", "blind": blind,
                "curve": curve_key(first), "run": first["run"], "setting": s}
+        if s in det.index:
+            info = det.loc[s]
+            row.update({k: info[k] for k in ("n null", "FPR unwatermarked", "FPR wrong key", "wrong-key BER",
+                                             "key dependence", "key-independent")})
+            row.update({f"resolved {fpr:g}": info["thresholds"][fpr][1] for fpr in ld.FPRS})
+            if zero_bit:
+                cs = _tpr_columns(row, cs, info)
+                row["score"], row["track"] = ld.SCORE_TPR, track_name(blind, zero_bit, ld.SCORE_TPR)
         geo = cs[cs["attack_family"].isin(GEOMETRY_FAMILIES)]  # the ranking error: geometry attacks only
         row["error"], row["error lo"], row["error hi"] = estimate(geo)
         for f in FAMILY_COLUMNS:
