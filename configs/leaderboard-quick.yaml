@@ -30,4 +30,7 @@ attacks:
     levels: {edges_removed: [0.3, 0.7]}
 metrics: [mrms, msdm2]
 attack_metrics: [mrms]
+# Null hypotheses (issue 35): per cell one unwatermarked original and two wrong keys: 132 H1 + 132 + 264 null
+# rows; 66 null rows per setting (22 cells) resolve neither FPR 1 % nor 0.1 % (the page says so).
+null_runs: {unwatermarked: true, wrong_keys: 2}
 plots: false

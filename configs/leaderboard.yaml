@@ -163,3 +163,7 @@ attacks:
     levels: {edges_removed: [0.1, 0.3, 0.5, 0.7, 0.9]}
 metrics: [mrms, hausdorff, msdm2]
 attack_metrics: []
+# Null hypotheses (issue 35, docs/detection-statistics.md): per cell one unwatermarked original under the same
+# attack and one wrong key: 6900 H1 + 6900 + 6900 null rows = 20700 rows; 230 null rows per setting (115 cells),
+# enough for a threshold at FPR 1 % (2 null rows above it), not at 0.1 % (needs 1000: the largest null rho then).
+null_runs: {unwatermarked: true, wrong_keys: 1}

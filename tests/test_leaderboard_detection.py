@@ -20,15 +20,10 @@ import pytest
 from bench.cli import main
 from bench.report.leaderboard import leagues, read_source
 from bench.sweep.results import COLUMNS, rows_to_csv, write_manifest
+from test_leaderboard_ranking import ATTACKS, LEVELS  # the four geometry levels of the synthetic runs
 
 MODEL = "pymeshlab:cow"
 KEYS = list(range(101, 111))  # 10 keys: 4 levels x 10 keys x 3 null rows = 120 null rows, enough for FPR 1 %
-LEVELS = [("noise_uniform", "noise", {"amplitude": 0.001}), ("noise_uniform", "noise", {"amplitude": 0.003}),
-          ("smooth_laplacian", "smoothing", {"lambda_": 0.1, "iterations": 5}),
-          ("quantize", "quantization", {"bits": 9})]
-ATTACKS = [{"name": "noise_uniform", "levels": {"amplitude": [0.001, 0.003]}},
-           {"name": "smooth_laplacian", "levels": {"lambda_": 0.1, "iterations": [5]}},
-           {"name": "quantize", "levels": {"bits": [9]}}]
 THRESHOLD = 0.15
 
 
