@@ -128,7 +128,8 @@ def test_a_zero_bit_method_with_25_percent_false_positives_cannot_rank_above_one
     assert r.loc["clean", "TPR@1%FPR"] == pytest.approx(1.0) and r.loc["leaky", "TPR@1%FPR"] < 0.5
     # 120 null rows resolve 1 % but not 0.1 %: the note says so
     assert r["resolved 0.01"].all() and not r["resolved 0.001"].any()
-    assert any("Too few null rows to resolve FPR 0.1%" in n for n in lg.notes)
+    assert any(n.startswith("Too few null rows to resolve FPR 0.1% (needs 1000): cow / clean (120 null rows), "
+                            "cow / leaky (120 null rows)") for n in lg.notes)
     assert not any("ignores false" in n for n in lg.notes)
 
     out = tmp_path / "o"

@@ -99,7 +99,7 @@ def _cell(v, fmt: str) -> str:
             return '<td data-v=""></td>'
         shown = str(int(v)) if isinstance(v, (int, np.integer)) else fmt.format(f)
         return f'<td data-v="{f!r}">{esc(shown)}</td>'
-    return f'<td class="t">{esc("" if v is None else v)}</td>'
+    return f'<td class="t">{esc("" if v is None or v is pd.NA else v)}</td>'  # pd.NA: a pandas string column's gap
 
 
 def table(df: pd.DataFrame, table_id: str, fmt: str = "{:.3g}", first: bool = False) -> str:

@@ -135,7 +135,7 @@ def _md_cell(v, fmt: str = "{:.4g}") -> str:
         return show_interval(v)
     if isinstance(v, (float, np.floating)):
         return "" if math.isnan(v) else fmt.format(v)
-    return str(v)
+    return "" if v is None or v is pd.NA else str(v)
 
 
 def markdown_table(df: pd.DataFrame) -> str:

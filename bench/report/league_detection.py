@@ -109,7 +109,7 @@ def null_summary(d: pd.DataFrame) -> pd.DataFrame:
             row["per attack"][fpr] = {a: operating_threshold(rho[ga.index], fpr) for a, ga in g.groupby("attack")}
         for kind, name in ((stats.H0_UNWATERMARKED, "FPR unwatermarked"), (stats.H0_WRONG_KEY, "FPR wrong key")):
             k = g[g["hypothesis"] == kind]
-            row[name] = float(detected(k["detected"]).mean()) if len(k) else np.nan
+            row[name] = float(detected(k["detected"]).mean()) if len(k) and "detected" in k else np.nan
             row["n " + name[4:]] = len(k)
         wk = g[g["hypothesis"] == stats.H0_WRONG_KEY]
         row["wrong-key BER"] = np.nan if zero_bit or not len(wk) else _level_mean(wk, pd.to_numeric(wk["ber"], errors="coerce"))
@@ -145,13 +145,17 @@ def notes(r: pd.DataFrame) -> list[str]:
     if "n null" not in r:
         return out
     nulls = r[r["n null"].notna()]
+    short: dict[tuple, list[float]] = {}  # the settings that cannot resolve an FPR -> those FPRs
     for fpr in FPRS:
-        short = [f"{s} ({int(n)} null rows)" for s, n, ok in zip(nulls["setting"], nulls["n null"], nulls[f"resolved {fpr:g}"])
-                 if not ok]
-        if short:
-            out.append(f"Too few null rows to resolve FPR {fpr_label(fpr)} (needs {math.ceil(1 / fpr - 1e-9)}): "
-                       f"{', '.join(short)}; their threshold for it is the largest null rho (no false alarm in the "
-                       "sample), and their TPR at it is a lower bound of the TPR at that FPR.")
+        names = tuple(f"{s} ({int(n)} null rows)" for s, n, ok in
+                      zip(nulls["setting"], nulls["n null"], nulls[f"resolved {fpr:g}"]) if not ok)
+        if names:
+            short.setdefault(names, []).append(fpr)
+    for names, fprs in short.items():
+        need = " and ".join(f"{fpr_label(f)} (needs {math.ceil(1 / f - 1e-9)})" for f in fprs)
+        out.append(f"Too few null rows to resolve FPR {need}: {', '.join(names)}; their threshold there is the "
+                   "largest null rho (no false alarm in the sample), and their TPR at it is a lower bound of the "
+                   "TPR at that FPR.")
     for _, x in nulls[nulls["key-independent"] == True].iterrows():  # noqa: E712 (NaN where no null rows)
         out.append(f"**{x['setting']}: detection does not depend on the key**: a wrong key reads "
                    f"{100 * (1 - x['key dependence']):.0f} % of what the right key reads (key dependence "

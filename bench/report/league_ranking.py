@@ -167,8 +167,9 @@ def curve_name(labels) -> str:
 
 
 def _tpr_columns(row: dict, cs: pd.DataFrame, info: pd.Series) -> pd.DataFrame:
-    """A zero-bit setting with null rows: ``row`` gains TPR at each FPR (pooled, and per attack where it
-    differs) with intervals; returns its cells with the miss at 1 % FPR (pooled) as their error."""
+    """A zero-bit setting with null rows: ``row`` gains its TPR at each FPR, pooled and per attack, with
+    intervals (the page shows the per-attack one where it differs); returns its cells with the miss at
+    1 % FPR (pooled threshold) as their error."""
     geo = cs["attack_family"].isin(GEOMETRY_FAMILIES)
     for fpr in ld.FPRS:
         for per_attack, tag in ((False, ""), (True, " per attack")):
