@@ -24,6 +24,7 @@ from typing import Any, Callable
 from watermark.errors import ConfigError, MeshmarkError
 
 from .sweep.config import SweepConfig, load_sweep_config
+from .sweep.declared import plan_settings
 from .report.run_report import write_report
 from .sweep.results import atomic_write, git_revision, read_results, rows_to_csv, write_manifest
 from .sweep.runner import Plan, make_plan
@@ -98,14 +99,16 @@ def _run_locked(cfg, text, cfg_path, plan, out_dir, jobs, progress, fresh, execu
                    scheduler=scheduler, threads=threads, stats=stats)
     elapsed = time.perf_counter() - t0
     csv_text = rows_to_csv(rows)
+    settings = plan_settings(plan)  # what each setting declares (the report and leaderboard read it)
     report_key = {"results_sha256": hashlib.sha256(csv_text.encode()).hexdigest(), "plots": cfg.plots,
-                  "version": package_version(), "git_revision": git_revision()}
+                  "version": package_version(), "git_revision": git_revision(),
+                  "settings_sha256": hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()}
     current = _current_report(out_dir, report_key) if stats.get("run_cells") == 0 else None
     result = SweepResult(cfg, plan, rows, csv_text, out_dir, elapsed, stats, unchanged=current is not None)
     csv_path = out_dir / "results.csv"
     if current is None:  # a resumed run that ran nothing and finds its CSV and report in place skips both
         atomic_write(csv_path, csv_text)
-        written = write_report(csv_path, out_dir, plots=cfg.plots)
+        written = write_report(csv_path, out_dir, plots=cfg.plots, settings=settings)
         report = dict(report_key, files=sorted(str(p.relative_to(out_dir)) for p in written))
     else:
         report = current
@@ -117,7 +120,7 @@ def _run_locked(cfg, text, cfg_path, plan, out_dir, jobs, progress, fresh, execu
     # what ran, not what the config asked for (a --scheduler or --executor given on the command line)
     config.update(executor="dask" if ran.get("executor") == "dask" else "local", scheduler=ran.get("scheduler"))
     write_manifest(out_dir / "manifest.json", config, text, cfg_path, plan.models, summary, report=report,
-                   execution=dict(ran, jobs=jobs, run_cells=stats.get("run_cells", 0)))
+                   execution=dict(ran, jobs=jobs, run_cells=stats.get("run_cells", 0)), settings=settings)
     result.files = [csv_path, *written, out_dir / "manifest.json"]
     return result
 

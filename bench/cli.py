@@ -153,10 +153,11 @@ def cmd_embed(args) -> int:
     try:
         save_mesh(wm, tmp_out)
         write_record(tmp_rec, record)
-        if not args.no_check:  # issue 16: read both files back; a mark that does not read back is no mark
+        if args.selfcheck != "off":  # issue 16: read both files back; a mark that does not read back is no mark
             from watermark.selfcheck import check_embedding
 
-            check_embedding(method, mesh, load_mesh_as_given(tmp_out), read_record(tmp_rec))  # as extract reads it
+            check_embedding(method, mesh, load_mesh_as_given(tmp_out), read_record(tmp_rec),  # as extract reads it
+                            criterion=args.selfcheck)
         os.replace(tmp_out, out)
         os.replace(tmp_rec, rec_path)
     finally:
@@ -301,8 +302,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", required=True)
     e.add_argument("--record", help="record path (default: OUT with .json)")
     e.add_argument("--param", action="append", metavar="K=V")
-    e.add_argument("--no-check", action="store_true",
-                   help="skip the self-check (extract from the written file, require rho = 1, BER 0)")
+    e.add_argument("--selfcheck", choices=("exact", "detect", "off"),
+                   help="the self-check's criterion (extract from the written files): exact (rho = 1, BER 0), "
+                        "detect (detected with p below the method's bound) or off; default: the method's")
+    e.add_argument("--no-check", dest="selfcheck", action="store_const", const="off", help="--selfcheck off")
     e.set_defaults(func=cmd_embed)
 
     x = sub.add_parser("extract", parents=[plugin], help="extract from a tested mesh; prints one JSON object")
@@ -346,14 +349,14 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--max-rows", type=int, default=200, help="differences listed at most (200)")
     cp.set_defaults(func=cmd_compare)
 
-    rp = sub.add_parser("report", help="baseline, robustness (Wang 2010 layout) and detection-statistics tables and plots of a run")
+    rp = sub.add_parser("report", parents=[plugin], help="baseline, robustness (Wang 2010 layout) and detection-statistics tables and plots of a run")
     rp.add_argument("dir", metavar="DIR", help="output folder of `meshmark run` (holding results.csv), or the CSV")
     rp.add_argument("--out", help="report folder (default: DIR/report)")
     rp.add_argument("--no-plots", action="store_true", help="tables only")
     rp.add_argument("--html", action="store_true", help="also OUT/leaderboard.html, the leaderboard page of this run")
     rp.set_defaults(func=cmd_report)
 
-    lb = sub.add_parser("leaderboard", help="rank every method setting of run folders per calibration target; "
+    lb = sub.add_parser("leaderboard", parents=[plugin], help="rank every method setting of run folders per calibration target; "
                                             "writes leaderboard.html, .tex and .md")
     lb.add_argument("dirs", nargs="+", metavar="DIR", help="output folders of `meshmark run` (or their results.csv)")
     lb.add_argument("--out", required=True, help="folder for leaderboard.html, leaderboard.tex, leaderboard.md")

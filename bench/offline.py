@@ -9,14 +9,17 @@ et al. 2010 benchmark was used (``docs/plugins.md``):
    the attack, the level and the trial: give NAME as it stands under ``models:``), and writes
    ``SET/meshes/<id>.<format>`` (full precision) and ``SET/index.csv``: id, model, attack, family,
    level (JSON), trial, seed, path, the watermarked and attacked sizes, the config's attack
-   metrics (attacked vs watermarked), status and error.
+   metrics (attacked vs watermarked), status and error; and ``SET/set.json``: the config, its models
+   (the originals' SHA-256) and the **protocol** a sweep of this config has (``bench.sweep.protocol``).
 2. The user runs their own extractor on every mesh and writes a CSV with ``id`` and ``bits``
    (a 0/1 string) or ``rho`` (with ``n_watermarked`` for a p-value).
 3. ``meshmark score SET/index.csv DETECTIONS.csv --payload BITS --out DIR`` (:func:`score`)
    scores them as the harness scores a built-in method (``watermark.base.score_bits`` /
    ``score_rho``) and writes ``results.csv`` with the standard columns and the same report as
-   ``meshmark run``. An attacked mesh without a detection, or a detection that does not parse, is
-   a ``status=error`` row naming it.
+   ``meshmark run``, and a ``manifest.json`` carrying the attack set's protocol (and the setting's
+   declared properties, ``bench.sweep.declared``), so that ``meshmark leaderboard`` ranks the rows
+   in one league with a sweep of the same config. An attacked mesh without a detection, or a
+   detection that does not parse, is a ``status=error`` row naming it.
 """
 from __future__ import annotations
 
@@ -35,8 +38,9 @@ from watermark.mesh import load_mesh_as_given, save_mesh
 from . import metrics as metric_lib
 from .sweep.config import load_sweep_config, stable_json, validated_grids
 from .report.run_report import write_report
-from .sweep.results import COLUMNS, atomic_write, format_value, rows_to_csv
-from .sweep.runner import _one_line, model_cells
+from .sweep.results import COLUMNS, atomic_write, format_value, package_versions, rows_to_csv
+from .sweep.protocol import fingerprint, protocol
+from .sweep.runner import _one_line, load_model, model_cells
 
 INDEX_COLUMNS = ["id", "model", "attack", "attack_family", "level", "trial", "attack_seed", "path",
                  "n_vertices", "n_faces", "n_vertices_attacked", "attack_mrms", "attack_hausdorff",
@@ -108,8 +112,14 @@ def write_attack_set(config, watermarked: dict[str, str], out: str | Path, mesh_
             rows.append(row)
             if progress is not None:
                 progress(f"{cid} {model} {cell.attack} {row['level']} t{cell.trial}: {row['status']}")
-    atomic_write(out / "set.json", json.dumps({"config_file": str(cfg_path), "config": cfg.model_dump(mode="json"),
-                                               "watermarked": inputs, "format": mesh_format}, indent=2,
+    config = cfg.model_dump(mode="json")
+    # the protocol a sweep of this config has (bench.sweep.protocol): the config's models (the
+    # originals, by content), its attacks, keys and seeds, and the versions the attacks ran with
+    models = {m: load_model(cfg_path.parent, m, f"{cfg_path}: models.{i}")[2] for i, m in enumerate(cfg.models)}
+    proto = protocol(config, models, package_versions())
+    atomic_write(out / "set.json", json.dumps({"config_file": str(cfg_path), "config": config, "models": models,
+                                               "watermarked": inputs, "format": mesh_format, "protocol": proto,
+                                               "protocol_sha256": fingerprint(proto)}, indent=2,
                                               sort_keys=True) + "\n")
     atomic_write(out / "index.csv", rows_to_csv(rows, INDEX_COLUMNS))
     return rows
@@ -200,16 +210,32 @@ def score(index_csv: str | Path, detections_csv: str | Path, out: str | Path, pa
                 row.update(status="error", error=f"score: {exc}")
         rows.append({k: (None if v == "" else v) for k, v in row.items()})
     out = Path(out)
+    attack_set = _attack_set_meta(index_csv)
+    settings = [{"label": method_label, "method": "offline", "params": stable_json(params), "blind": None,
+                 "payload": "multi-bit" if bits else "zero-bit", "payload_bits": len(bits) if bits else 0,
+                 "capacity_unit": "symbols", "selfcheck": "none (offline)",
+                 "origin": {"kind": "offline", "source": f"offline detections {Path(detections_csv).name}"}}]
     csv_text = rows_to_csv(rows, COLUMNS)
     atomic_write(out / "results.csv", csv_text)
-    written = write_report(out / "results.csv", out, plots=plots)
+    written = write_report(out / "results.csv", out, plots=plots, settings=settings)
     manifest = {"index": str(Path(index_csv).resolve()), "detections": str(Path(detections_csv).resolve()),
                 "index_sha256": _sha(index_csv), "detections_sha256": _sha(detections_csv),
                 "payload_bits": len(bits) if bits else 0, "threshold": threshold,
                 "results_sha256": hashlib.sha256(csv_text.encode()).hexdigest(),
-                "files": sorted(str(p.relative_to(out)) for p in written)}
+                "files": sorted(str(p.relative_to(out)) for p in written), "settings": settings}
+    # the attack set's protocol (set.json): the leaderboard ranks these rows beside a sweep's of it
+    manifest.update({k: attack_set[k] for k in ("protocol", "protocol_sha256", "models") if k in attack_set})
     atomic_write(out / "manifest.json", json.dumps(manifest, indent=2, sort_keys=True) + "\n")
     return rows
+
+
+def _attack_set_meta(index_csv) -> dict:
+    """The attack set's ``set.json`` beside its index ({} for a set written without one)."""
+    try:
+        meta = json.loads((Path(index_csv).parent / "set.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return meta if isinstance(meta, dict) else {}
 
 
 def _sha(path) -> str:

@@ -65,15 +65,42 @@ class ExtractionResult:
 
 
 class Method:
-    """Base class of a watermarking method. Subclasses set ``name``, ``params``, ``blind``."""
+    """Base class of a watermarking method. Subclasses set ``name``, ``params``, ``blind``.
+
+    Declared properties (recorded per setting in a run's ``manifest.json``, so that the report and
+    the leaderboard never import the method to rank it; ``bench.sweep.declared``):
+
+    - ``blind``: extraction needs no original (:meth:`is_blind` for a setting);
+    - ``capacity_unit``: what ``ExtractionResult.n_watermarked`` counts ("vertices", "bins", "bits",
+      "spectral modes", ...);
+    - ``selfcheck``: the read-back criterion of the embedding's self-check (``watermark.selfcheck``):
+      ``"exact"`` (rho = 1 and BER 0: the built-ins, whose detectors read their own mark exactly),
+      ``"detect"`` (detected at the method's own threshold with a p-value below ``selfcheck_p_max``:
+      a detector that aligns, resamples or estimates never reads exactly 1) or ``"off"``.
+    """
 
     name: ClassVar[str] = ""
     summary: ClassVar[str] = ""
     blind: ClassVar[bool] = False
     params: ClassVar[tuple[Param, ...]] = ()
+    capacity_unit: ClassVar[str] = "vertices"
+    selfcheck: ClassVar[str] = "exact"
+    #: the ``detect`` criterion's bound on the read-back's p-value: 1e-3 is the false-positive rate
+    #: of the field's stricter operating point (TPR at 0.1 % FPR); a mark read from its own
+    #: unattacked mesh should clear it by orders of magnitude
+    selfcheck_p_max: ClassVar[float] = 1e-3
 
     def validate(self, given: dict) -> dict:
         return validate_params(self.params, given, where=f"method {self.name}")
+
+    def is_blind(self, params: dict) -> bool:
+        """Whether the setting ``params`` (validated) extracts without the original; ``blind`` by default."""
+        return bool(self.blind)
+
+    def payload_bits(self, params: dict) -> int:
+        """The payload bits the setting ``params`` (validated) carries; 0 for a zero-bit watermark.
+        By default the ``n_bits`` parameter (0 when the method has none)."""
+        return int(params.get("n_bits") or 0)
 
     def embed(self, mesh: Mesh, key: int, payload: Sequence[int] | None = None, **params):
         raise NotImplementedError

@@ -135,6 +135,7 @@ class ChoNormHistogram(Method):
     """Shared machinery of methods I and II; a subclass gives the mapping and the moment."""
 
     blind = True
+    capacity_unit = "bins"  # what n_watermarked counts
     #: the moment of an unmarked (uniform) bin: 1/2 for the mean, 1/3 for the second moment
     reference: ClassVar[float] = 0.0
 

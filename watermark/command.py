@@ -162,6 +162,10 @@ class CommandMethod(Method):
         Param("threshold", "float", 0.5, "detected when rho > threshold", low=-1, high=1),
     )
 
+    def is_blind(self, params: dict) -> bool:
+        """The setting's ``blind`` parameter (the tool decides)."""
+        return bool(params.get("blind", True))
+
     def validate(self, given: dict) -> dict:
         p = super().validate(given)
         for step in ("embed", "extract"):

@@ -193,6 +193,7 @@ class Ohbuchi2002(Method):
     name = "ohbuchi2002_spectral"
     summary = "Ohbuchi et al. 2002: spread-spectrum in mesh-spectral (Kirchhoff) coefficients of patches (non-blind)"
     blind = False
+    capacity_unit = "bits"  # what n_watermarked counts
     params = (
         Param("alpha", "float", 0.001, "strength: coefficient change alpha x diagonal per chip (R3)",
               "fraction of the diagonal", low=0, high=1, low_open=True),

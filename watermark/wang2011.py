@@ -100,6 +100,7 @@ class Wang2011(Method):
     name = "wang2011_moments"
     summary = "Wang, Lavoue, Denis, Baskurt 2011: SCS quantisation of cylindrical-patch volume moments (blind)"
     blind = True
+    capacity_unit = "bits"  # what n_watermarked counts
     params = (
         Param("alpha", "float", 1e-4, "strength: SCS quantisation step Delta of the patch moments (R4)",
               "share of the mesh volume", low=0, high=0.1, low_open=True),

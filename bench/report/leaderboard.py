@@ -31,8 +31,11 @@ self-contained page (``bench.report.htmlpage``): sortable tables, the trade-off 
 and a shaded rendering of each setting's watermarked model with its MSDM2 local map. The
 renderings embed again with the setting's first key, from the manifest's model path and the row's
 ``method_params`` with the calibrated ``strength`` put back into the calibrated parameter (the
-manifest's config names it); when that is impossible (no manifest, a plugin method not installed
-here, a model file that moved or changed) the page says why instead.
+manifest's config names it); when that is impossible (no manifest, a plugin method not loaded
+here: ``--plugin`` loads it, a model file that moved or changed) the page says why instead.
+Blindness (the tracks), capacity units, self-check criteria and origins are read from each run's
+manifest (``bench.sweep.declared``), so a method need not be importable to be ranked; the
+registry is asked only for a run written before the manifest recorded them.
 """
 from __future__ import annotations
 
@@ -47,7 +50,8 @@ from watermark.errors import MeshmarkError
 
 from bench.sweep.protocol import differences as protocol_differences
 from bench.sweep.protocol import fingerprint, from_manifest
-from bench.sweep.results import atomic_write, read_results
+from bench.sweep import declared
+from bench.sweep.results import atomic_write, read_manifest, read_results
 
 from . import league_ranking, stats
 from .leaderboard_text import ERROR_LINE, STATS_LINE, league_blocks, to_markdown, to_tex
@@ -93,15 +97,7 @@ def read_source(path: str | Path) -> Source:
     if not csv_path.is_file():
         raise MeshmarkError(f"{path}: no results.csv here (write one with `meshmark run CONFIG --out {path}`)")
     rows = read_results(csv_path)
-    manifest = None
-    mpath = csv_path.parent / "manifest.json"
-    if mpath.is_file():
-        try:
-            manifest = json.loads(mpath.read_text())
-        except (OSError, ValueError) as exc:
-            raise MeshmarkError(f"{mpath}: cannot read the manifest: {exc}") from None
-        if not isinstance(manifest, dict):
-            raise MeshmarkError(f"{mpath}: not a meshmark manifest (not a JSON object)")
+    manifest = read_manifest(csv_path.parent / "manifest.json")
     return Source(csv_path.parent, csv_path.parent.resolve().name, rows, manifest)
 
 
@@ -150,7 +146,7 @@ def pool(sources: list[Source], pooled: bool = False) -> pd.DataFrame:
         for lb in s.rows["method_label"].dropna().unique():
             owners.setdefault(lb, set()).add(s.name)
     for s, gi in zip(sources, groups):
-        d = s.rows.copy()
+        d = declared.attach(s.rows, declared.manifest_settings(s.manifest))  # blindness etc. as the run declared
         calib = _calibration_of(s.manifest)
         models = (s.manifest or {}).get("models") or {}
         d["run"] = s.name
@@ -170,6 +166,17 @@ def pool(sources: list[Source], pooled: bool = False) -> pd.DataFrame:
         d["method_label"] = [f"{lb} ({s.name})" if len(owners.get(lb, ())) > 1 else lb for lb in d["method_label"]]
         frames.append(d)
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def declared_note(dl: pd.DataFrame) -> list[str]:
+    """One note naming what each method setting of the league declared in its run's manifest
+    (``bench.sweep.declared``: blindness, payload, capacity unit, self-check criterion, origin);
+    none when no manifest records it."""
+    if "declared" not in dl or not dl["declared"].notna().any():
+        return []
+    first = dl[dl["declared"].notna()].drop_duplicates("method_label")
+    return ["Settings as declared (manifest): " + "; ".join(f"{lb}: {t}" for lb, t in
+                                                             zip(first["method_label"], first["declared"])) + "."]
 
 
 def target_title(metric: str | None, target: float) -> str:
@@ -225,6 +232,7 @@ def leagues(sources: list[Source], pooled: bool = False) -> list[League]:
                          f"({', '.join(f'{s}: {n}' for s, n in per.items())}; first: {first[:300]}).")
         if r.empty:
             notes.append("No successful H1 row in this league: nothing to rank.")
+        notes += declared_note(dl)
         title = league_title(metric, targets, fp if len(prints) > 1 else None)
         out.append(League(k, title, notes, dl, r, area, metric, targets))
     return out
@@ -303,7 +311,15 @@ def _setting_mesh(sub: pd.DataFrame):
         if not isinstance(row.get("calib_param"), str) or pd.isna(row.get("strength")):
             raise MeshmarkError("calibrated, but the manifest does not say which parameter the strength is")
         params[row["calib_param"]] = float(row["strength"])
-    wm, _ = get_method(row["method"]).embed(original, key, **params)
+    try:
+        method = get_method(row["method"])
+    except MeshmarkError:  # a plugin the run loaded and this process did not
+        origin = row.get("origin") if isinstance(row.get("origin"), str) else "origin unknown"
+        if row["method"] == "offline":
+            raise MeshmarkError("offline detections (meshmark score): meshmark has no embedder of this method") from None
+        raise MeshmarkError(f"method {row['method']!r} ({origin}) is not loaded in this process; name its file or "
+                            f"module with --plugin") from None
+    wm, _ = method.embed(original, key, **params)
     return original, wm, key
 
 

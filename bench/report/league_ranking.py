@@ -40,15 +40,15 @@ NOTE_ONE_TRACK = "only one setting in this track: it is shown, but there is noth
 
 
 def blindness(method: str, params: dict) -> str:
-    """'yes' / 'no' from the method's registry entry; the ``command`` method's ``blind`` parameter."""
+    """'yes' / 'no' from the method's registry entry (``Method.is_blind``): for a run whose manifest
+    does not record what its settings declared (``bench.sweep.declared``, written before issue 35)."""
     from watermark.base import get_method
 
     try:
         m = get_method(method)
     except MeshmarkError:
         return "unknown (not installed)"
-    blind = params.get("blind", m.blind) if method == "command" else m.blind
-    return "yes" if bool(blind) else "no"
+    return "yes" if m.is_blind(params) else "no"
 
 
 def track_name(blind: str, zero_bit: bool) -> str:
@@ -168,7 +168,8 @@ def settings_table(d: pd.DataFrame, c: pd.DataFrame) -> tuple[pd.DataFrame, dict
         base = baseline(sub)
         b = base.iloc[0] if len(base) else pd.Series(dtype=object)
         zero_bit = not pd.to_numeric(sub["ber"], errors="coerce").notna().any()
-        blind = blindness(first["method"], params)
+        declared = first.get("declared_blind")  # the run's manifest (bench.sweep.declared); else the registry
+        blind = declared if isinstance(declared, str) else blindness(first["method"], params)
         row = {"id": s, "model": first["model"], "target": float(first["calib_target"]) if pd.notna(first["calib_target"]) else 0.0,
                "name": s.split(" / ", 1)[1], "method setting": s.split(" / ", 1)[1], "method": first["method"],
                "track": track_name(blind, zero_bit), "score": "1 - rho" if zero_bit else "BER", "blind": blind,

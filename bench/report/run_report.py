@@ -15,8 +15,9 @@ Written to the output folder (CSV and Markdown for every table, ``report.md`` wi
   attack family (one panel per setting, one curve per level) and rho against the attack's
   distortion (``attack_mrms``) for the geometry attacks.
 
-Only H1 rows enter the baseline and robustness tables. The report reads nothing but
-``results.csv``.
+Only H1 rows enter the baseline and robustness tables. The report reads ``results.csv`` and, for
+what each setting declared (capacity unit, blindness, self-check criterion, origin), the run's
+``manifest.json`` (``bench.sweep.declared``): it never imports a method.
 """
 from __future__ import annotations
 
@@ -27,7 +28,8 @@ import numpy as np
 import pandas as pd
 
 from . import damage, stats
-from bench.sweep.results import atomic_write_text, read_results, safe_name
+from bench.sweep import declared
+from bench.sweep.results import atomic_write_text, read_manifest, read_results, safe_name
 from .tables import markdown, setting_labels
 
 #: attack families averaged in the "average over geometry attacks" row and drawn in the scatter:
@@ -80,6 +82,26 @@ def _has_payload(g: pd.DataFrame) -> bool:
     return bool(pd.to_numeric(g["ber"], errors="coerce").notna().any())
 
 
+def _capacity_unit(g: pd.DataFrame) -> str:
+    """What the setting's n_watermarked counts: the run's manifest says (``bench.sweep.declared``);
+    for a run written before it, "bins" for Cho 2007 and "vertices" otherwise."""
+    unit = g["capacity_unit"].iloc[0] if "capacity_unit" in g else None
+    if isinstance(unit, str) and unit:
+        return unit
+    return "bins" if str(g["method"].iloc[0]).startswith("cho2007") else "vertices"
+
+
+def declared_table(d: pd.DataFrame) -> pd.DataFrame:
+    """Per setting: what the run's manifest says it declared (blindness, payload, capacity unit,
+    self-check criterion, origin); empty when the manifest has none (``bench.sweep.declared``)."""
+    if "selfcheck" not in d or not d["selfcheck"].notna().any():
+        return pd.DataFrame()
+    first = d[d["hypothesis"] == stats.H1].drop_duplicates("setting")
+    return pd.DataFrame({"model": first["model"], "method setting": first["method_label"],
+                         "blind": first["declared_blind"], "capacity unit": first["capacity_unit"],
+                         "self-check": first["selfcheck"], "origin": first["origin"]}).fillna("")
+
+
 # -- tables ---------------------------------------------------------------------------------------
 def baseline(d: pd.DataFrame) -> pd.DataFrame:
     """Per setting: capacity, embedding and extraction cost, embedding distortion (H1 rows)."""
@@ -92,11 +114,11 @@ def baseline(d: pd.DataFrame) -> pd.DataFrame:
         n_wm = pd.to_numeric(ok["n_watermarked"], errors="coerce")
         bits = int(params.get("n_bits") or 0)
         m = int(n_wm.median()) if n_wm.notna().any() else None
+        unit = _capacity_unit(g)
         if bits:
-            unit = "bins" if g["method"].iloc[0].startswith("cho2007") else "vertices"
             capacity = f"{bits} bits" + (f" ({m} {unit})" if m is not None and m != bits else "")
         else:
-            capacity = f"zero-bit ({m} vertices)" if m is not None else "zero-bit"
+            capacity = f"zero-bit ({m} {unit})" if m is not None else "zero-bit"
         row = {
             "model": g["model"].iloc[0], "method setting": g["method_label"].iloc[0], "setting": setting,
             "n_vertices": int(g["n_vertices"].iloc[0]) if pd.notna(g["n_vertices"].iloc[0]) else np.nan,
@@ -250,10 +272,16 @@ def write_table(table: pd.DataFrame, out_dir: Path, name: str, floatfmt="{:.4g}"
     return paths
 
 
-def write_report(results_csv: str | Path, out_dir: str | Path, plots: bool = True) -> list[Path]:
-    """Read ``results_csv`` and write every table (CSV + Markdown), ``report.md`` and the plots."""
+def write_report(results_csv: str | Path, out_dir: str | Path, plots: bool = True,
+                 settings: list | None = None) -> list[Path]:
+    """Read ``results_csv`` and write every table (CSV + Markdown), ``report.md`` and the plots.
+    ``settings``: what each setting declared (``bench.sweep.declared``); default: the
+    ``manifest.json`` beside the CSV, when there is one."""
     results_csv, out_dir = Path(results_csv), Path(out_dir)
     raw = read_results(results_csv)
+    if settings is None:
+        settings = declared.manifest_settings(read_manifest(results_csv.parent / "manifest.json"))
+    raw = declared.attach(raw, settings)
     d = prepare(raw)
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
@@ -268,6 +296,11 @@ def write_report(results_csv: str | Path, out_dir: str | Path, plots: bool = Tru
     sections += ["## Baseline: capacity, cost, embedding distortion\n",
                  "Means over keys. d_MRMS and Hausdorff in % of the bounding-box diagonal; times in seconds "
                  "(extraction: mean over the H1 extractions).\n", markdown(base)]
+    decl = declared_table(d)
+    if len(decl):
+        sections += ["### Settings as declared (manifest.json)\n",
+                     "The self-check: the embedding's read-back from its own stored mesh (`exact`: rho 1 and BER 0; "
+                     "`detect`: detected with a p-value below the method's bound; `off`: none).\n", markdown(decl)]
 
     rob, which = robustness(d)
     rob_md = rob.assign(best=winners(rob, which))

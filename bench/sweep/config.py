@@ -19,6 +19,7 @@ from watermark.base import get_method, json_default
 from watermark.errors import ConfigError, MeshmarkError, ParameterError
 from watermark.params import Param
 from watermark.plugins import PluginError, PluginSource, ensure_plugins, plugin_sources
+from watermark.selfcheck import criterion_of
 
 DISTORTION_METRICS = ("mrms", "hausdorff", "msdm2", "msdm")
 
@@ -55,6 +56,8 @@ class MethodSpec(_Strict):
     params: dict[str, Any] = Field(default_factory=dict)
     label: str | None = None
     calibrate: CalibrateSpec | None = None
+    # the embedding's read-back criterion (watermark.selfcheck.CRITERIA); none: the method's declared one
+    selfcheck: Literal["exact", "detect", "off"] | None = None
 
 
 class AttackCalibrateSpec(_Strict):
@@ -299,7 +302,8 @@ def derive_seed(*parts: Any) -> int:
 def validated_grids(cfg: SweepConfig, path: Path):
     """Validate every method/attack name and grid point; returns (method_points, attack_points).
 
-    method_points: list of (method name, label, full params dict, calibration dict or None).
+    method_points: list of (method name, label, full params dict, calibration dict or None, the
+    self-check criterion given on the entry or None: the method's declared one).
     attack_points: list of (attack name, full params dict, calibration dict or None): a
     calibrated attack entry gives one point per level and target.
     """
@@ -319,8 +323,9 @@ def validated_grids(cfg: SweepConfig, path: Path):
                     raise ParameterError(f"calibrate.param: method {spec.name} has no float parameter "
                                          f"{spec.calibrate.param!r}; its float parameters: {floats}")
                 calib = spec.calibrate.model_dump()
+            criterion_of(method, spec.selfcheck)  # a method's declared criterion is checked here too
             for point in grid:
-                methods.append((spec.name, spec.label, method.validate(point), calib))
+                methods.append((spec.name, spec.label, method.validate(point), calib, spec.selfcheck))
         except MeshmarkError as exc:
             raise ConfigError(f"{where}: {exc}") from None
     attacks = []

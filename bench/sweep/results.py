@@ -155,10 +155,11 @@ def package_versions() -> dict[str, str | None]:
 
 
 def write_manifest(path: Path, config: dict, config_text: str, config_path: Path, models: dict, summary: dict,
-                   report: dict | None = None, execution: dict | None = None) -> None:
+                   report: dict | None = None, execution: dict | None = None, settings: list | None = None) -> None:
     """``manifest.json``: the config, models, versions, summary, the protocol and its fingerprint
     (``bench.sweep.protocol``: what two runs must share to be compared), ``execution`` (what ran:
-    engine, scheduler, workers, threads) and, with ``report``, what the report was made from
+    engine, scheduler, workers, threads), ``settings`` (what each method setting declares:
+    ``bench.sweep.declared``) and, with ``report``, what the report was made from
     (``meshmark run`` skips a report that is still current)."""
     from .protocol import fingerprint, protocol
 
@@ -179,9 +180,28 @@ def write_manifest(path: Path, config: dict, config_text: str, config_path: Path
     }
     if execution is not None:
         manifest["execution"] = execution
+    if settings is not None:
+        manifest["settings"] = settings
     if report is not None:
         manifest["report"] = report
     atomic_write_text(path, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+
+
+def read_manifest(path: Path) -> dict | None:
+    """A run's ``manifest.json`` as a dict; None when there is no such file; a one-line
+    ``MeshmarkError`` when it is not a JSON object."""
+    from watermark.errors import MeshmarkError
+
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise MeshmarkError(f"{path}: cannot read the manifest: {exc}") from None
+    if not isinstance(manifest, dict):
+        raise MeshmarkError(f"{path}: not a meshmark manifest (not a JSON object)")
+    return manifest
 
 
 def read_results(path: Path):

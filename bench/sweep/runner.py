@@ -51,6 +51,7 @@ class Group:
     null_metrics: bool = False  # null runs: measure attack_metrics on the unwatermarked rows too
     calibrate: dict | None = None  # strength calibration (bench.sweep.calibrate): metric, target, param, tolerance
     plugins: tuple[PluginSource, ...] = ()  # the config's plugins: imported by every worker before the group
+    selfcheck: str | None = None  # the embedding's read-back criterion (watermark.selfcheck); None: the method's
 
     def columns(self) -> dict:
         """The CSV columns every row of the group shares (before its embedding adds its own)."""
@@ -111,21 +112,28 @@ def make_plan(cfg: SweepConfig, config_path: Path) -> Plan:
     groups, cells_by_model = [], {}
     model_reports = {}
     for i, model in enumerate(cfg.models):
-        path = model if model.startswith("pymeshlab:") else str((base / os.path.expanduser(model)).resolve())
-        try:  # every model is read (and cached for the workers) before any work starts
-            mesh, report = load_mesh_with_report(path)
-        except MeshmarkError as exc:
-            raise ConfigError(f"{config_path}: models.{i}: {exc}") from None
+        # every model is read (and cached for the workers) before any work starts
+        path, mesh, model_reports[model] = load_model(base, model, f"{config_path}: models.{i}")
         _MODELS[path] = mesh
-        model_reports[model] = {"path": path, "n_vertices": mesh.n_vertices, "n_faces": mesh.n_faces,
-                                "sha256": mesh.sha256, "load": report.to_dict()}
         cells_by_model[model] = model_cells(cfg, model, attack_points)
-        for mname, label, params, calib in method_points:
+        for mname, label, params, calib, selfcheck in method_points:
             for key in keys:
                 groups.append(Group(len(groups), model, path, mname, label or mname, params, key,
                                     derive_wrong_keys(cfg, key), cfg.null_runs.unwatermarked,
-                                    cfg.null_runs.attack_metrics, calib, plugins))
+                                    cfg.null_runs.attack_metrics, calib, plugins, selfcheck))
     return Plan(groups, cells_by_model, model_reports)
+
+
+def load_model(base: Path, model: str, where: str) -> tuple[str, Mesh, dict]:
+    """(resolved path, mesh, manifest entry: path, sizes, SHA-256, load report) of a config's
+    ``model`` (relative to ``base``, or a built-in ``pymeshlab:`` name); a ``ConfigError`` at ``where``."""
+    path = model if model.startswith("pymeshlab:") else str((base / os.path.expanduser(model)).resolve())
+    try:
+        mesh, report = load_mesh_with_report(path)
+    except MeshmarkError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    return path, mesh, {"path": path, "n_vertices": mesh.n_vertices, "n_faces": mesh.n_faces,
+                        "sha256": mesh.sha256, "load": report.to_dict()}
 
 
 def model_cells(cfg: SweepConfig, model: str, attack_points: list[tuple]) -> list[Cell]:
@@ -199,7 +207,7 @@ def embed_group(group: Group, embed_metrics: list[str]) -> Embedding:
         check_record(record, method.name)
         from watermark.selfcheck import check_embedding, storage_for  # issue 16: as save_meshes stores it
 
-        check_embedding(method, original, watermarked, record, storage_for(".ply"))
+        check_embedding(method, original, watermarked, record, storage_for(".ply"), group.selfcheck)
         for name, value in metric_lib.measure(embed_metrics, original, watermarked).items():
             base_row[f"embed_{name}"] = value
         metric_lib.release(original)  # a large original's grid: the attacks are measured against the watermarked copy

@@ -47,6 +47,8 @@ def group_key_parts(group, model_sha256: str, embed_metrics, attack_metrics, col
     }
     if group.plugins:  # a plugin file's content (a changed file runs its cells again)
         parts["plugins"] = [p.fingerprint() for p in group.plugins]
+    if getattr(group, "selfcheck", None) is not None:  # absent before issue 35: older cells keep their keys
+        parts["selfcheck"] = group.selfcheck
     return parts
 
 
