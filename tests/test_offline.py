@@ -123,3 +123,22 @@ def test_meshmark_extract_prints_the_bits_a_detections_csv_takes(roundtrip, caps
         assert json.loads(capsys.readouterr().out)["bits"] == dets[r["id"]]
     assert main(["extract", str(d / "set" / index[0]["path"]), "--record", str(d / "wm.json")]) == 0
     assert "bits" not in json.loads(capsys.readouterr().out)  # the payload is not printed unasked
+
+
+def test_score_carries_the_attack_sets_protocol_and_ranks_with_the_sweep(roundtrip):
+    """Issue 35, item 4: the attack set's set.json holds the config's protocol and score's
+    manifest.json carries it, so the leaderboard puts the offline rows and the sweep's of the same
+    config in one protocol group and one league (no "differs" note)."""
+    from bench.report.leaderboard import leagues, protocol_groups, read_source
+
+    d, sweep, _, _ = roundtrip
+    sweep_manifest = json.loads((d / "sweep" / "manifest.json").read_text())
+    scored_manifest = json.loads((d / "scored" / "manifest.json").read_text())
+    assert scored_manifest["protocol"] == sweep_manifest["protocol"]
+    assert scored_manifest["protocol_sha256"] == sweep_manifest["protocol_sha256"]
+    sources = [read_source(d / "sweep"), read_source(d / "scored")]
+    groups, prints, notes = protocol_groups(sources)
+    assert groups == [0, 0] and prints == [sweep_manifest["protocol_sha256"]] and notes == []
+    (lg,) = leagues(sources)
+    assert set(lg.data["method_label"]) == {"cho2007_mean", "offline"}
+    assert not any("differs" in n or "vs" in n for n in lg.notes)
