@@ -120,7 +120,8 @@ def attach(df, settings):
     ``settings`` (None where the manifest does not know the setting). A copy."""
     table = by_setting(settings)
     d = df.copy()
-    found = [table.get((lb, p)) or table.get(lb) for lb, p in zip(d["method_label"], d["method_params"])]
+    params = d["method_params"] if "method_params" in d else [None] * len(d)
+    found = [table.get((lb, p)) or table.get(lb) for lb, p in zip(d["method_label"], params)]
     d["declared_blind"] = [None if f is None or not isinstance(f.get("blind"), bool) else ("yes" if f["blind"] else "no")
                            for f in found]
     d["capacity_unit"] = [None if f is None else f.get("capacity_unit") for f in found]
