@@ -139,6 +139,14 @@ def test_a_sweep_runs_it_under_detect_and_records_each_settings_criterion(plugin
     assert s["origin"]["sha256"] == __import__("hashlib").sha256(PLUGIN.read_bytes()).hexdigest()
     report = (tmp_path / "run" / "report.md").read_text()
     assert "Settings as declared" in report and "| detect |" in report
+    assert "zero-bit (642 vertices)" in report  # the declared unit, the ellipsoid's vertices
+    # the report takes the unit from the manifest, not from the method: another unit there shows
+    for s in manifest["settings"]:
+        s["capacity_unit"] = "spectral modes"
+    (tmp_path / "run" / "manifest.json").write_text(json.dumps(manifest))
+    assert cli_main(["report", str(tmp_path / "run"), "--no-plots"]) == 0
+    again = (tmp_path / "run" / "report" / "report.md").read_text()
+    assert "zero-bit (642 spectral modes)" in again and "642 vertices" not in again
 
 
 def test_config_selfcheck_is_validated_with_file_and_key(plugin, ellipsoid):
