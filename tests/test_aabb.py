@@ -37,6 +37,7 @@ def _turned(vertices, rotvec, scale=1.0):
     return vertices @ Rotation.from_rotvec(rotvec).as_matrix().T * scale
 
 
+@pytest.mark.slow
 def test_ties_near_vertices_pick_libigls_face(bunny):
     """A mesh's own vertices moved by a tiny similarity: many points are equally close to every
     face around a vertex, and the face returned must be libigl's."""
@@ -124,6 +125,7 @@ def test_std_sort_order_is_libstdcxx_std_sort(tmp_path):
         assert np.array_equal(heap, reference(x, "partial"))
 
 
+@pytest.mark.slow
 def test_a_moved_tree_keeps_its_nodes_only_when_libigl_would(bunny):
     v = np.ascontiguousarray(_turned(bunny.vertices, [1e-3, -2e-3, 5e-4]))
     tree = AABB(v, bunny.faces)

@@ -205,6 +205,7 @@ def test_a_method_aware_attack_never_sees_the_owners_key_record_or_payload(tmp_p
 
 
 # -- equal damage ---------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_a_calibrated_attack_lands_within_2_percent_of_its_target(tmp_path):
     targets = [0.0003, 0.001]
     config = {"name": "damage", "models": ["pymeshlab:bunny"], "seed": 1,
@@ -270,6 +271,7 @@ def test_sdf_remesh_of_a_sphere_stays_within_the_grid_resolution(resolution):
     assert not np.isin(out.vertices, sphere.vertices).all()  # every vertex is new
 
 
+@pytest.mark.slow
 def test_estimate_remove_flips_about_half_of_wang2011_bits_without_the_key(bunny):
     """Half a quantisation step moves a cell moment from one bit's lattice to the other's whatever
     the dither: the attacker shifts a random half of all candidate cells, so about half of the

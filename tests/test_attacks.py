@@ -110,6 +110,7 @@ DETERMINISTIC = sorted(a.name for a in BLIND if not a.random)
 
 
 @pytest.mark.parametrize("name", RANDOM)
+@pytest.mark.slow
 def test_random_attack_is_deterministic_for_a_seed_and_varies_with_it(ico, name):
     a = apply_attack(name, ico, seed=3)
     b = apply_attack(name, ico, seed=3)
@@ -121,12 +122,14 @@ def test_random_attack_is_deterministic_for_a_seed_and_varies_with_it(ico, name)
 
 
 @pytest.mark.parametrize("name", DETERMINISTIC)
+@pytest.mark.slow
 def test_deterministic_attack_ignores_the_seed(ico, name):
     a = apply_attack(name, ico, seed=0)
     b = apply_attack(name, ico, seed=12345)
     assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
 
 
+@pytest.mark.slow
 def test_every_attack_runs_with_its_defaults_and_leaves_the_input_alone(noisy_ico):
     before = noisy_ico.vertices.copy()
     for a in BLIND:

@@ -257,6 +257,7 @@ def test_output_folder_not_writable(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("case", ["unknown_attack", "python_object_apply", "empty_level_axis", "model_missing"])
+@pytest.mark.slow
 def test_bad_config_subprocess(case, tmp_path):
     """The real entry point: exit 2, one line, no traceback, no output, no side effect."""
     text = CASES[case][0] if case in CASES else _with(models="['models/nothere.ply']")

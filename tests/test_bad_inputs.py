@@ -277,6 +277,7 @@ def test_cli_on_repaired_files(name, capsys):
     ("embed", "garbage.stl"), ("extract", "truncated.off"), ("distortion", "nan_coords.obj"),
     ("attack", "index_out_of_range.ply"),
 ])
+@pytest.mark.slow
 def test_cli_subprocess_exit_2_no_traceback(command, name, good, tmp_path):
     """The real entry point: exit status 2, one line on stderr, no traceback, no output file."""
     good_mesh, record = good
@@ -317,6 +318,7 @@ def _all_finite(d: dict) -> bool:
 
 
 @pytest.mark.parametrize("attack", [a.name for a in list_attacks() if a.knows == "nothing"])
+@pytest.mark.slow
 def test_attack_handles_awkward_meshes(attack):
     refused = set()
     for name, mesh in AWKWARD.items():
@@ -332,6 +334,7 @@ def test_attack_handles_awkward_meshes(attack):
 
 
 @pytest.mark.parametrize("method", sorted(METHOD_PARAMS))
+@pytest.mark.slow
 def test_method_handles_awkward_meshes(method):
     m = get_method(method)
     for name, mesh in AWKWARD.items():

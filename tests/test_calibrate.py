@@ -13,6 +13,7 @@ def cow():
 
 
 @pytest.mark.parametrize("method, target", [("average_normal", 2e-4), ("cho2007_mean", 5e-4)])
+@pytest.mark.slow
 def test_calibration_reaches_the_target_mrms(cow, method, target):
     m = get_method(method)
     params = {"capacity": 0.05} if method == "average_normal" else {}
@@ -24,6 +25,7 @@ def test_calibration_reaches_the_target_mrms(cow, method, target):
     assert c.evaluations <= 12
 
 
+@pytest.mark.slow
 def test_unreachable_target_is_a_clear_error(cow):
     with pytest.raises(MeshmarkError, match="did not reach"):
         calibrate(get_method("cho2007_mean"), cow, 1, {}, "mrms", 0.5, max_evaluations=6)

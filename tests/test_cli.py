@@ -15,6 +15,7 @@ def meshmark(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "bench", *map(str, args)], capture_output=True, text=True, cwd=cwd)
 
 
+@pytest.mark.slow
 def test_embed_attack_extract_distortion_round_trip(tmp_path):
     wm = tmp_path / "cow_wm.ply"
     r = meshmark("embed", "pymeshlab:cow", "--method", "average_normal", "--key", 42, "--out", wm,
@@ -41,6 +42,7 @@ def test_embed_attack_extract_distortion_round_trip(tmp_path):
     assert 0 < d["mrms"] < d["hausdorff"] < 0.05
 
 
+@pytest.mark.slow
 def test_blind_method_extracts_without_original(tmp_path):
     wm = tmp_path / "b.obj"
     assert meshmark("embed", "pymeshlab:bunny", "--method", "cho2007_mean", "--key", 5, "--out", wm).returncode == 0
@@ -55,6 +57,7 @@ def test_blind_method_extracts_without_original(tmp_path):
     (("attack", "pymeshlab:cow", "quantise", "--out", "x.ply"), "did you mean 'quantize'"),
     (("distortion", "pymeshlab:cow", "missing.off"), "missing.off: no such file"),
 ])
+@pytest.mark.slow
 def test_user_errors_exit_2_with_one_line(tmp_path, args, needle):
     r = meshmark(*args, cwd=tmp_path)
     assert r.returncode == 2
@@ -72,6 +75,7 @@ def test_listings_name_every_registered_entry():
     assert all(name in out for name in METHODS)
 
 
+@pytest.mark.slow
 def test_quick_sweep_end_to_end(tmp_path):
     cfg = tmp_path / "tiny.yaml"
     cfg.write_text(
@@ -95,6 +99,7 @@ def test_quick_sweep_end_to_end(tmp_path):
         assert (tmp_path / "out" / f).exists(), f
 
 
+@pytest.mark.slow
 def test_distortion_writes_the_msdm2_local_map(tmp_path):
     noisy = tmp_path / "noisy.ply"
     assert meshmark("attack", "pymeshlab:cow", "noise_uniform", "--seed", 1, "--out", noisy,

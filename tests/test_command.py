@@ -44,6 +44,7 @@ def test_templates_split_like_a_shell_and_keep_other_braces():
         fill_template("tool 'unclosed", {})
 
 
+@pytest.mark.slow
 def test_awk_tool_round_trip_in_memory(bunny):
     method = get_method("command")
     wm, rec = method.embed(bunny, 4242, **_params())
@@ -99,6 +100,7 @@ def _method_yaml(label: str, params: dict) -> str:
     return "\n".join(lines)
 
 
+@pytest.mark.slow
 def test_sweep_with_the_awk_tool_next_to_average_normal(tmp_path):
     methods = ["  - name: average_normal", _method_yaml("awkmark", _params())]
     methods += [_method_yaml(label, _params(**over)) for label, over in FAILING.items()]
@@ -129,6 +131,7 @@ def test_sweep_with_the_awk_tool_next_to_average_normal(tmp_path):
         assert all(r["error"].startswith(expected) for r in h1), (label, h1[0]["error"])
 
 
+@pytest.mark.slow
 def test_a_relative_program_path_is_relative_to_where_meshmark_runs(bunny, monkeypatch):
     monkeypatch.chdir(ROOT)  # the tool itself runs in a temporary folder
     rel = str(AWKMARK.relative_to(ROOT))

@@ -74,6 +74,7 @@ def _csv(path: Path) -> str:
     return rows_to_csv(rows, [c for c in COLUMNS if c not in TIMING_COLUMNS])
 
 
+@pytest.mark.slow
 def test_dask_scheduler_gives_the_local_csv(cluster, config, local_csv, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", str(config), "--out", str(out), "--quiet", "--scheduler", cluster.scheduler_address]) == 0
@@ -97,6 +98,7 @@ def test_dask_scheduler_gives_the_local_csv(cluster, config, local_csv, tmp_path
     assert _csv(out / "results.csv") == local_csv
 
 
+@pytest.mark.slow
 def test_dask_save_meshes(cluster, config, tmp_path):
     cfg = tmp_path / "meshes.yaml"
     cfg.write_text(config.read_text().replace("plots: false", "plots: false\nsave_meshes: true"))
@@ -111,6 +113,7 @@ def test_dask_save_meshes(cluster, config, tmp_path):
     assert all((out / p).is_file() for p in doc["meshes"])
 
 
+@pytest.mark.slow
 def test_executor_dask_in_the_config_starts_a_local_cluster(config, local_csv, tmp_path):
     cfg = tmp_path / "own.yaml"
     cfg.write_text(config.read_text().replace("plots: false", "plots: false\nexecutor: dask\njobs: 2"))

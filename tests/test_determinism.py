@@ -103,6 +103,7 @@ def _csv_text_without_timing(path: Path) -> str:
     return buf.getvalue()
 
 
+@pytest.mark.slow
 def test_same_config_same_csv_across_runs_and_jobs(runs):
     texts = {name: _csv_text_without_timing(out / "results.csv") for name, (out, _, _) in runs.items()}
     assert texts["jobs1_a"] == texts["jobs1_b"]  # across runs
@@ -142,6 +143,7 @@ def test_run_logs_do_not_show_key_or_payload(runs):
     assert "average over geometry attacks" in runs["jobs1_a"][1]  # the summary table was printed
 
 
+@pytest.mark.slow
 def test_plots_and_tables_do_not_show_key_or_payload(runs, tmp_path, monkeypatch):
     import matplotlib
 
@@ -168,6 +170,7 @@ def test_plots_and_tables_do_not_show_key_or_payload(runs, tmp_path, monkeypatch
             _assert_no_secret(p.read_text(), p.name)
 
 
+@pytest.mark.slow
 def test_embed_and_extract_do_not_print_key_or_payload(tmp_path):
     out = tmp_path / "wm.ply"
     embed = subprocess.run([str(MESHMARK), "embed", "pymeshlab:cow", "--method", "cho2007_mean", "--key", str(KEY),

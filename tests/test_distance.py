@@ -43,6 +43,7 @@ def _ids(rows):
 
 @needs_shared
 @pytest.mark.parametrize("row", METRO_ROWS, ids=_ids(METRO_ROWS))
+@pytest.mark.slow
 def test_matches_metro(row):
     d = _ours(row["original"], row["attacked"])
     assert d["diag"] == pytest.approx(float(row["diag"]), rel=1e-7)
@@ -116,6 +117,7 @@ def test_cow_as_given_matches_metro(bits, tmp_path):
 
 
 @pytest.mark.skipif(not (PAIRS / "dragon__q9.off").is_file(), reason=f"{PAIRS} is absent")
+@pytest.mark.slow
 def test_as_given_loading_keeps_the_file():
     """The metric loading returns the OFF file's arrays exactly (parsed here independently)."""
     path = PAIRS / "dragon__q9.off"

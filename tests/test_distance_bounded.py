@@ -61,6 +61,7 @@ def _assert_same_per_sample(a: Mesh, b: Mesh) -> dict:
 
 @needs_pairs
 @pytest.mark.parametrize("attacked", PAIR_FILES, ids=[f.removesuffix(".off") for f in PAIR_FILES])
+@pytest.mark.slow
 def test_reference_pairs_bit_identical(attacked):
     original = attacked.split("__")[0] + ".off"
     _assert_same_per_sample(load_mesh(PAIRS / original), load_mesh(PAIRS / attacked))
@@ -81,6 +82,7 @@ ATTACKS = [
 
 
 @pytest.mark.parametrize("name,params", ATTACKS, ids=[a for a, _ in ATTACKS])
+@pytest.mark.slow
 def test_attacked_pairs_bit_identical(name, params, sphere):
     from attacks import apply_attack
 
@@ -94,6 +96,7 @@ def test_attacked_pairs_bit_identical(name, params, sphere):
 
 @pytest.mark.parametrize("name,params", [("noise_uniform", {"amplitude": 0.003}), ("subdivide_midpoint", {}),
                                          ("translate", {"offset": [0.3, 0.0, 0.0]})])
+@pytest.mark.slow
 def test_a_chunked_budget_gives_the_whole_budgets_floats(name, params, monkeypatch):
     """A budget above ``SAMPLE_CHUNK`` is sampled and measured a chunk at a time in both
     directions, and the reference keeps nothing of it: the very values of libigl on the whole
@@ -179,6 +182,7 @@ TREE_CASES = [
 
 
 @pytest.mark.parametrize("name,params", TREE_CASES, ids=[a for a, _ in TREE_CASES])
+@pytest.mark.slow
 def test_face_tree_alone_is_libigl(name, params, sphere):
     """The tree answers every query itself (no grid first), in Metro order and in a random order,
     on one and on two threads: libigl's floats for every sample, both directions."""

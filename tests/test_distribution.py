@@ -70,6 +70,7 @@ def _bound(name: str, mesh: Mesh) -> float:
 
 @pytest.mark.parametrize("fmt", ["ply", "obj", "off", "stl"])
 @pytest.mark.parametrize("name", DISTRIBUTION)
+@pytest.mark.slow
 def test_cli_attack_every_format(tmp_path, fmt, name, sphere2, capsys):
     src = tmp_path / f"in.{fmt}"
     with warnings.catch_warnings():
@@ -85,6 +86,7 @@ def test_cli_attack_every_format(tmp_path, fmt, name, sphere2, capsys):
 
 
 @pytest.mark.parametrize("name", DISTRIBUTION)
+@pytest.mark.slow
 def test_cli_attack_mesh_with_boundary(tmp_path, name, half, capsys):
     assert half.boundary_vertices.any()
     src, out = tmp_path / "half.ply", tmp_path / "out.ply"
@@ -158,6 +160,7 @@ def test_gltf_is_float32_in_a_real_glb(sphere2):
 
 
 @pytest.mark.parametrize("bits", [8, 11, 14, 16])
+@pytest.mark.slow
 def test_draco_moves_no_vertex_beyond_half_a_step(bits, bunny):
     out = apply_attack("draco", bunny, quantization_bits=bits)
     step = draco_step(bunny, bits)
@@ -195,6 +198,7 @@ def test_sample_surface_is_uniform_by_area():
     assert (inside >= 0).all() and (inside <= 1).all()
 
 
+@pytest.mark.slow
 def test_rescan_closed_near_and_seeded(sphere2):
     a = apply_attack("rescan", sphere2, seed=7, **FAST["rescan"])
     b = apply_attack("rescan", sphere2, seed=7, **FAST["rescan"])
@@ -207,6 +211,7 @@ def test_rescan_closed_near_and_seeded(sphere2):
     assert measure(["hausdorff"], sphere2, a)["hausdorff"] < spacing
 
 
+@pytest.mark.slow
 def test_rescan_noise_moves_the_surface(sphere2):
     quiet = apply_attack("rescan", sphere2, seed=1, noise=0.0, **FAST["rescan"])
     loud = apply_attack("rescan", sphere2, seed=1, noise=0.005, **FAST["rescan"])

@@ -203,6 +203,7 @@ TWO_MODELS = f"['{SMALL}', pymeshlab:cow]"  # the small model's group dies, the 
 
 @needs_fork
 @pytest.mark.parametrize("how", ["exit", "kill"])
+@pytest.mark.slow
 def test_dead_worker_gives_error_rows_not_a_hang(how, tmp_path):
     cfg, plan = _plan(_config(tmp_path, DIE % how, models=TWO_MODELS))
     rows = _execute_with_deadline(plan, cfg, jobs=2)
@@ -247,6 +248,7 @@ FIX_BROKEN_POOL = (
 
 
 @needs_fork
+@pytest.mark.slow
 def test_dead_worker_does_not_take_other_groups_down(tmp_path):
     # the cow's first cell is held running while the other worker dies (a meeting point, not a nap)
     hold = tmp_path / "hold"

@@ -33,6 +33,7 @@ def test_import_linter_layers_contract_is_kept():
     assert "3 kept, 0 broken" in done.stdout
 
 
+@pytest.mark.slow
 def test_no_module_imports_the_cli():
     """Independently of import-linter: read every import (top-level or in a function) of the packages."""
     offenders = []

@@ -99,6 +99,7 @@ def _value(cell: str) -> float:
     return float(cell.split(" [")[0])
 
 
+@pytest.mark.slow
 def test_writes_the_three_files(runs):
     assert sorted(p.name for p in runs["files"]) == ["leaderboard.html", "leaderboard.md", "leaderboard.tex"]
     assert all(p.stat().st_size > 0 for p in runs["files"])
@@ -195,6 +196,7 @@ def test_without_manifest_the_page_says_why_there_is_no_rendering(runs, tmp_path
     assert page.count("cannot embed this setting again: no manifest.json") == 2
 
 
+@pytest.mark.slow
 def test_one_method_run_still_gives_a_page_with_a_note(runs, tmp_path):
     one = tmp_path / "one"
     one.mkdir()
@@ -207,6 +209,7 @@ def test_one_method_run_still_gives_a_page_with_a_note(runs, tmp_path):
     assert NOTE_ONE in html.unescape((tmp_path / "out" / "leaderboard.html").read_text())
 
 
+@pytest.mark.slow
 def test_report_html_writes_the_page_for_one_run(runs, tmp_path):
     assert main(["report", str(runs["cal"]), "--out", str(tmp_path / "rep"), "--no-plots", "--html"]) == 0
     page = (tmp_path / "rep" / "leaderboard.html").read_text()

@@ -286,6 +286,7 @@ def _league_labels(md: str) -> dict[str, set]:
     return out
 
 
+@pytest.mark.slow
 def test_a_run_mixing_calibrated_and_uncalibrated_settings_reports_and_ranks(tmp_path):
     (tmp_path / "offsets.py").write_text(textwrap.dedent(PLUGIN))
     (tmp_path / "mixed.yaml").write_text(CONFIG)

@@ -109,6 +109,7 @@ def test_blind_and_non_blind_are_ranked_apart_and_a_lone_track_has_a_note(tmp_pa
     assert f"cow, non-blind, multi-bit (score BER): {league_ranking.NOTE_ONE_TRACK}" in md
 
 
+@pytest.mark.slow
 def test_two_targets_give_curves_ranked_by_area(tmp_path):
     # low: 0.05 at both targets; high: 0.3 at the lower target, 0.01 at the higher one
     run = _run(tmp_path / "r", {"low@0.01": ("cho2007_mean", spread(0.05), 0.0001),
@@ -151,6 +152,7 @@ def test_area_weights_over_log_target():
     assert list(w.values()) == pytest.approx([1 / 6, 1 / 3, 1 / 3, 1 / 6])
 
 
+@pytest.mark.slow
 def test_runs_of_different_attack_levels_are_two_leagues_unless_pooled(tmp_path):
     one = _run(tmp_path / "one", {"cho": ("cho2007_mean", spread(0.1), 0.0002)})
     other_attacks = [dict(ATTACKS[0], levels={"amplitude": [0.001, 0.005]}), *ATTACKS[1:]]
@@ -244,6 +246,7 @@ def test_tables_without_javascript(board, tmp_path):
     assert shots[0][..., :3].min() < 0.2 and np.array_equal(shots[0], shots[1])
 
 
+@pytest.mark.slow
 def test_the_page_is_deterministic(board, tmp_path):
     """Seeded bootstrap and sign flips: the same run folder gives the same bytes."""
     run = board.parent.parent / "r"

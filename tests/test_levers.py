@@ -59,6 +59,7 @@ def test_defaults_are_the_faithful_method(bunny):
     assert np.array_equal(wm0.vertices, wm1.vertices) and rec0["selected"] == rec1["selected"]
 
 
+@pytest.mark.slow
 def test_default_alignment_reads_a_midpoint_subdivided_mesh_exactly(bunny):
     """Midpoint subdivision moves no point of the surface: with the default alignment every bit
     must come back (plain point-to-point ICP, biased by the new edge midpoints, read BER 0.125 on
@@ -71,6 +72,7 @@ def test_default_alignment_reads_a_midpoint_subdivided_mesh_exactly(bunny):
 
 
 @pytest.mark.parametrize("shape", ["vertex", "bump"])
+@pytest.mark.slow
 def test_ray_recovers_the_moved_vertices_on_a_renumbered_copy(bunny, shape):
     wm, rec = METHOD.embed(bunny, 5, capacity=0.05, shape=shape, resample="ray", align="none")
     shuffled = renumbered(wm)

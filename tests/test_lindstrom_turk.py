@@ -179,6 +179,7 @@ def _input(name: str) -> Mesh:
 
 
 @pytest.mark.parametrize("row", _cgal_rows(), ids=lambda r: f"{r['mesh']}-{r['edges_removed']}")
+@pytest.mark.slow
 def test_same_edge_count_as_cgal(row):
     mesh = _input(row["mesh"])
     assert _n_edges(mesh) == int(row["initial_edges"])

@@ -79,6 +79,7 @@ def test_stl_without_rounding_is_silent(tmp_path):
 
 @pytest.mark.parametrize("fmt", ["ply", "obj", "off"])
 @pytest.mark.parametrize("method", ["average_normal", "cho2007_mean", "cho2007_variance"])
+@pytest.mark.slow
 def test_embed_write_read_extract_is_lossless(tmp_path, fmt, method, bunny):
     meth = get_method(method)
     wm, record = meth.embed(bunny, 11)

@@ -81,6 +81,7 @@ def test_float32_rounding_is_strtofs():
     assert not np.array_equal(x.astype(np.float32).astype(np.float64), ref)  # the case is real
 
 
+@pytest.mark.slow
 def test_self_distance_and_growth():
     v, f = _sphere()
     # MEPP keeps the variance's weights in float32 and the covariance's in double: a mesh against
@@ -156,6 +157,7 @@ def _rebuild(row, tmp: Path):
 
 @pytest.mark.skipif(not ROWS, reason=f"{DATA / 'values.tsv'} is absent")
 @pytest.mark.parametrize("row", ROWS, ids=[r["pair"] for r in ROWS])
+@pytest.mark.slow
 def test_against_mepp1(row, tmp_path):
     from watermark.mesh import load_mesh_as_given
 
@@ -173,6 +175,7 @@ def test_against_mepp1(row, tmp_path):
         assert np.mean(np.abs(res["local"] - local) <= 1e-6) >= 0.99
 
 
+@pytest.mark.slow
 def test_cli_distortion_msdm(tmp_path):
     import json
     import subprocess

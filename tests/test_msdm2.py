@@ -97,6 +97,7 @@ def pair():
 # --- reference table -----------------------------------------------------------------------
 @needs_shared
 @pytest.mark.parametrize("row", _ref_rows(), ids=lambda r: r["attacked"])
+@pytest.mark.slow
 def test_reference_values(row):
     vo, fo = _load(REF / "pairs" / row["original"])
     va, fa = _load(REF / "pairs" / row["attacked"])
@@ -267,6 +268,7 @@ def test_rejects_bad_input(pair):
         msdm2_directed(vx, fx + len(vx), vx, fx)
 
 
+@pytest.mark.slow
 def test_prepared_reference_gives_the_same_floats():
     """Issue 15: one ``prepare``d reference reused across calls (its curvatures and AABB tree kept,
     as ``bench.metrics.measure`` does) gives every value of a fresh call bit for bit, whatever
@@ -300,6 +302,7 @@ def _same(a: dict, b: dict) -> bool:
                (a[k].dtype == b[k].dtype and np.array_equal(a[k], b[k])) for k in a)
 
 
+@pytest.mark.slow
 def test_compiled_passes_give_the_numpy_floats(monkeypatch):
     """Issue 27: the compiled traversal, curvature tensors, local statistics and Heron weights
     (``bench.metrics.msdm2_kernels``) give every global and local value of the numpy passes

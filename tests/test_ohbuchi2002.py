@@ -62,6 +62,7 @@ def test_registered_non_blind_with_float_strength(method):
     assert alpha.kind == "float"
 
 
+@pytest.mark.slow
 def test_record_is_small_json_and_complete(marked):
     mesh, _, rec = marked("bunny")
     text = json.dumps(rec)
@@ -73,6 +74,7 @@ def test_record_is_small_json_and_complete(marked):
     assert back["params"]["alpha"] == 0.001
 
 
+@pytest.mark.slow
 def test_displacement_lies_in_the_low_spectrum_of_every_patch(marked, method):
     """R3: X' - X is the same on x, y, z and, per patch, a combination of eigenvectors 1..n_coeffs of
     K_p = D_p - A_p (rebuilt here densely), with no constant (patch-mean) part."""
@@ -111,6 +113,7 @@ def test_displacement_energy_is_parseval(marked):
 
 
 @pytest.mark.parametrize("which", ["bunny", "cow", "venus", "small"])
+@pytest.mark.slow
 def test_ber_zero_without_attack_and_after_similarities_and_reorder(which, marked, method):
     mesh, wm, rec = marked(which)
     for seed, (name, kw) in enumerate([("none", {})] + SIMILARITIES):

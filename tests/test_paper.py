@@ -19,6 +19,7 @@ def quick_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_quick_run_writes_the_expected_files(quick_run):
     for name in EXPECTED:
         p = quick_run / name

@@ -172,6 +172,7 @@ def plugin_config(tmp_path):
         plugins._IMPORTED.pop(mod, None)
 
 
+@pytest.mark.slow
 def test_config_plugin_file_same_csv_for_jobs_1_2_and_dask(plugin_config, tmp_path):
     pytest.importorskip("distributed")
     cfg, _ = load_config(plugin_config)  # imports the plugin before validating the names
@@ -223,6 +224,7 @@ def _meshmark(*args, cwd=None):
     return subprocess.run([str(VENV_BIN / "meshmark"), *args], capture_output=True, text=True, cwd=cwd, env=env)
 
 
+@pytest.mark.slow
 def test_installed_plugin_is_listed_with_its_distribution(installed_example):
     methods = _meshmark("methods")
     assert methods.returncode == 0, methods.stderr
@@ -233,6 +235,7 @@ def test_installed_plugin_is_listed_with_its_distribution(installed_example):
     assert "PluginWarning" not in methods.stderr + attacks.stderr
 
 
+@pytest.mark.slow
 def test_installed_plugin_sweep_jobs2_and_dask_same_csv(installed_example, tmp_path):
     pytest.importorskip("distributed")
     cfg = tmp_path / "example.yaml"

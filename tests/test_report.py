@@ -50,6 +50,7 @@ TABLES = ("baseline", "robustness", "robustness_rho")
 DETECTION = ("detection_fpr", "detection_thresholds", "detection_tpr", "detection_auc")
 
 
+@pytest.mark.slow
 def test_report_writes_every_file(run_dirs, capsys):
     out = run_dirs[0]
     assert main(["report", str(out)]) == 0

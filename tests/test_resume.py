@@ -236,6 +236,7 @@ def test_error_cells_are_stored_but_retried(tmp_path, monkeypatch):
     assert len(spy.cells()) == N_CELLS // 2 and _csv(again) == _csv(rows)
 
 
+@pytest.mark.slow
 def test_cli_resume_and_fresh(tmp_path, capsys, reference):
     cfg, out = _cfg(tmp_path), tmp_path / "out"
     assert main(["run", str(cfg), "--out", str(out), "--quiet", "--jobs", "2"]) == 0

@@ -60,6 +60,7 @@ def _meshmark(*args, **kw):
 
 
 # -- the lock ------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_a_second_run_on_the_same_folder_is_refused_naming_the_first(tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()

@@ -149,6 +149,7 @@ def test_split_run_saves_the_meshes_once_per_group(tmp_path):
     assert all(len(doc["meshes"]) == 2 and (out / doc["meshes"][0]).is_file() for doc in stored)
 
 
+@pytest.mark.slow
 def test_three_groups_on_two_workers_in_plan_order(tmp_path):
     path = _write(tmp_path, keys=3)
     _, ref = _run(path, 1)
@@ -246,6 +247,7 @@ def test_cached_reference_gives_the_same_distances_bit_for_bit():
 
 # -- a resumed run that ran nothing ----------------------------------------------------------
 
+@pytest.mark.slow
 def test_resumed_run_keeps_csv_and_report_and_remakes_a_missing_file(tmp_path, capsys):
     path = _write(tmp_path)
     path.write_text(path.read_text().replace("plots: false", "plots: true"))

@@ -31,6 +31,7 @@ def cow():
 
 
 @pytest.mark.parametrize("name", METHODS)
+@pytest.mark.slow
 def test_no_bit_changes_under_similarity_reorder_and_files(name, cow, tmp_path):
     method = get_method(name)
     wm, record = method.embed(cow, 7, n_bits=64)

@@ -157,6 +157,7 @@ def test_embedded_moments_sit_in_their_scs_zone(marked, method):
 
 
 @pytest.mark.parametrize("which", ["bunny", "cow", "venus"])
+@pytest.mark.slow
 def test_ber_zero_without_attack_and_after_similarities_and_reorder(which, marked, method):
     mesh, wm, rec = marked(which)
     for seed, (name, kw) in enumerate([("none", {})] + SIMILARITIES):
