@@ -255,7 +255,8 @@ def test_dead_worker_does_not_take_other_groups_down(tmp_path):
     hold.mkdir()
     cfg, plan = _plan(_config(tmp_path, DIE % f"kill, hold: '{hold}'", models=TWO_MODELS))
     rows = _execute_with_deadline(plan, cfg, jobs=2)
-    assert (hold / "held").exists() and (hold / "ticket-1").exists()  # held in the first pool, passed alone
+    assert (hold / "held").exists()  # the cow's cell was held in the first pool ...
+    assert len(list(hold.glob("ticket-*"))) == 2  # ... and passed when its group ran again, alone
     cow = [r for r in rows if r["model"] == "pymeshlab:cow"]
     assert [r["status"] for r in cow] == ["ok"] * 3, [r.get("error") for r in cow]
 
