@@ -125,6 +125,8 @@ def load_attacks() -> None:
 
 
 def get_attack(name: str) -> Attack:
+    if not isinstance(name, str):
+        raise ParameterError(f"an attack is named by a string, got {type(name).__name__}")
     load_attacks()
     if name not in ATTACKS:
         raise ParameterError(
@@ -150,7 +152,14 @@ def apply_attack(name: str, mesh: Mesh, seed: int = 0, attacker: AttackerView | 
     """Validate ``params``, run attack ``name`` with ``np.random.default_rng(seed)``, check the result.
 
     A ``knows="method"`` attack needs ``attacker`` (what the sweep runner builds); an ordinary
-    attack never receives it."""
+    attack never receives it. The arguments swapped (``apply_attack(mesh, "noise_gaussian")``)
+    are a ``ParameterError`` saying so."""
+    if isinstance(name, Mesh) and isinstance(mesh, str):
+        raise ParameterError(f"apply_attack: arguments swapped: the attack name comes first, then the mesh: "
+                             f"apply_attack({mesh!r}, mesh, ...)")
+    if not isinstance(mesh, Mesh):
+        raise ParameterError(f"apply_attack({name!r}, ...): the mesh must be a watermark.mesh.Mesh, "
+                             f"got {type(mesh).__name__}")
     a = get_attack(name)
     full = validate_attack_params(name, params)
     rng = np.random.default_rng(seed)

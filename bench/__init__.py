@@ -5,7 +5,9 @@
 - ``write_report(results_csv, out, plots=True)``, ``read_results(results_csv)``: the report of
   any results CSV (Wang et al. 2010 tables, detection statistics, plots);
 - ``write_attack_set(config, {model: path}, out)``, ``score(index_csv, detections_csv, out, payload)``:
-  the offline protocol.
+  the offline protocol;
+- ``check_method(method, params=None, models=None, plugins=()) -> Conformance``: a method's
+  conformance verdict (``meshmark check``; ``bench.conformance``).
 
 The package is in layers, one subpackage each (``docs/architecture.md``): ``bench.metrics``
 (distortion between two meshes), ``bench.sweep`` (config, plan, cells, executors, store, the CSV),
@@ -24,7 +26,7 @@ _API = {
     "run_sweep": "api", "run": "api", "SweepResult": "api",
     "write_report": "report.run_report", "read_results": "sweep.results",
     "load_config": "sweep.config", "load_sweep_config": "sweep.config",
-    "write_attack_set": "offline", "score": "offline",
+    "write_attack_set": "offline", "score": "offline", "check_method": "conformance",
 }
 
 __all__ = sorted(_API)

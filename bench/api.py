@@ -23,6 +23,7 @@ from typing import Any, Callable
 
 from watermark.errors import ConfigError, MeshmarkError
 
+from .conformance import check_method, preflight
 from .sweep.config import SweepConfig, load_sweep_config
 from .report.run_report import write_report
 from .sweep.results import atomic_write, git_revision, read_results, rows_to_csv, write_manifest
@@ -30,7 +31,7 @@ from .sweep.runner import Plan, make_plan
 from .sweep.store import OutputLock, package_version
 from .sweep.driver import Interrupted, check_output_dir, execute
 
-__all__ = ["SweepResult", "load_sweep_config", "run", "run_sweep", "read_results", "write_report"]
+__all__ = ["SweepResult", "check_method", "load_sweep_config", "run", "run_sweep", "read_results", "write_report"]
 
 
 @dataclass
@@ -72,6 +73,7 @@ def run(config: str | Path | dict | SweepConfig, out: str | Path | None = None, 
     """
     cfg, text, cfg_path = load_sweep_config(config, config_path)
     plan = make_plan(cfg, cfg_path if models_dir is None else Path(models_dir) / cfg_path.name)
+    preflight(plan, log)  # the cheap conformance checks of every plugin method (none for the built-ins)
     out_dir = Path(out if out is not None else cfg.output)
     try:
         check_output_dir(out_dir)

@@ -101,6 +101,18 @@ def cmd_leaderboard(args) -> int:
     return 0
 
 
+def cmd_check(args) -> int:
+    """A method's conformance verdict (bench.conformance): exit 1 when a check fails."""
+    from watermark.params import parse_cli_params
+
+    from .conformance import check_method
+
+    verdict = check_method(args.method, parse_cli_params(args.param), models=args.model, plugins=args.plugin or (),
+                           calibrate_param=args.calibrate_param)
+    print(json.dumps(verdict.to_dict(), indent=1) if args.json else verdict.table())
+    return 0 if verdict.ok else 1
+
+
 def _describe(params) -> list[str]:
     lines = []
     for p in params:
@@ -304,6 +316,18 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--no-check", action="store_true",
                    help="skip the self-check (extract from the written file, require rho = 1, BER 0)")
     e.set_defaults(func=cmd_embed)
+
+    ck = sub.add_parser("check", parents=[plugin], help="a method's conformance verdict on the built-in meshes "
+                                                        "(pass / warn / fail per check); exit 1 when one fails")
+    ck.add_argument("method")
+    ck.add_argument("--param", action="append", metavar="K=V", help="a method parameter; repeatable")
+    ck.add_argument("--model", action="extend", nargs="+", metavar="MESH",
+                    help="meshes (paths or built-in names; default pymeshlab:bunny cow bone airplane); the first "
+                         "is the one every check embeds in")
+    ck.add_argument("--calibrate-param", default="alpha", metavar="NAME",
+                    help="the strength parameter a config calibrates (calibrate.param; alpha)")
+    ck.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    ck.set_defaults(func=cmd_check)
 
     x = sub.add_parser("extract", parents=[plugin], help="extract from a tested mesh; prints one JSON object")
     x.add_argument("tested")

@@ -101,7 +101,7 @@ def _diagram_edges() -> set[tuple[str, str]]:
 
 def test_architecture_picture_is_the_import_graph():
     graph = _import_graph()
-    nodes = ["bench.__main__", "bench.cli", "bench.paper", "bench.api", "bench.offline", "bench.report",
+    nodes = ["bench.__main__", "bench.cli", "bench.paper", "bench.api", "bench.offline", "bench.conformance", "bench.report",
              "bench.sweep", "bench.metrics", "attacks", "watermark"]
 
     def node(module):

@@ -25,3 +25,7 @@ class EmbeddingError(MeshmarkError):
     """An embedding that would not read back: refused by the method (an ill-conditioned frame,
     amplitudes below the storage precision, a planar or too small mesh) or by the self-check
     (``watermark.selfcheck.check_embedding``: extraction from the mesh as stored is not rho = 1)."""
+
+
+class ConformanceError(MeshmarkError):
+    """A plugin method that fails a conformance check (``bench.conformance``) before a sweep ranks it."""
