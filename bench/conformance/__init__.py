@@ -189,9 +189,9 @@ def preflight(plan, log=None) -> None:
         checks = cheap_checks(s)
         failed = next((c for c in checks if c.status == FAIL), None)
         if failed is not None and failed.name != "embed":
-            raise ConformanceError(f"method {g.label} ({ORIGINS.get(method.name)}): check {failed.name!r} failed "
+            raise ConformanceError(f"method {g.method_label} ({ORIGINS.get(method.name)}): check {failed.name!r} failed "
                                    f"on {mesh.name}: {failed.detail} (meshmark check {g.method} for the full verdict)")
         if log is not None:
             verdict = ("embedding failed, left to the sweep: " + failed.detail if failed is not None else
                        ", ".join(f"{c.name} {c.status}" for c in checks))
-            log(f"check {g.label} on {mesh.name}: {verdict}")
+            log(f"check {g.method_label} on {mesh.name}: {verdict}")

@@ -6,8 +6,9 @@ The second process (:func:`start_second_process`) is ``python -c`` running :func
 imports ``watermark`` first (numpy's AVX-512 loops off, as in every meshmark process), imports the
 same plugins (a file plugin's text travels with it, as it does to a sweep's workers:
 ``watermark.plugins.ensure_plugins``), loads the mesh from an ``.npz`` of its exact arrays,
-embeds and prints the digest. It inherits the environment but draws its own hash seed, so a
-method whose result depends on the iteration order of a ``set`` of strings shows up as well.
+embeds and prints the digest. It inherits the environment but draws its own hash seed
+(``PYTHONHASHSEED=random``), so a method whose result depends on ``hash`` of a string or the
+iteration order of a ``set`` of strings shows up as well.
 """
 from __future__ import annotations
 
@@ -50,8 +51,9 @@ def start_second_process(folder: Path, mesh: Mesh, method: str, key: int, params
            "params": params, "plugins": [dataclasses.asdict(p) for p in plugins]}
     (folder / "job.json").write_text(json.dumps(job, default=json_default))
     code = "import watermark; from bench.conformance.probes import child_main; child_main()"
+    env = dict(os.environ, PYTHONHASHSEED="random")  # its own hash seed, whatever this process was given
     return subprocess.Popen([sys.executable, "-c", code, str(folder / "job.json")], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=os.getcwd())
+                            stderr=subprocess.PIPE, text=True, cwd=os.getcwd(), env=env)
 
 
 def second_process_answer(proc: subprocess.Popen, timeout: float = 600) -> dict:
