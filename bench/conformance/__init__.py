@@ -100,7 +100,6 @@ def _embed_first(s: Subject) -> Check:
     t0 = time.perf_counter()
     s.marked, s.record = s.embed(s.mesh)
     s.t_embed_s = time.perf_counter() - t0
-    s.timings[s.mesh.name] = (s.mesh.n_vertices, s.t_embed_s)
     s.extract(s.marked, s.record, s.mesh)
     moved = (int((s.marked.vertices != s.mesh.vertices).any(axis=1).sum())
              if s.marked.vertices.shape == s.mesh.vertices.shape else None)
@@ -109,13 +108,14 @@ def _embed_first(s: Subject) -> Check:
     return Check("embed", PASS, f"embeds in {s.mesh.name} ({what}; {s.t_embed_s:.2f} s, the first call)")
 
 
-def cheap_checks(s: Subject) -> list[Check]:
-    """``embed``, ``determinism`` in this process, ``record contract``, ``key dependence``."""
+def cheap_checks(s: Subject, determinism: bool = True) -> list[Check]:
+    """``embed``, ``determinism`` in this process (unless not ``determinism``: :func:`check_method`
+    runs it once the second process has answered), ``record contract``, ``key dependence``."""
     first = _guarded("embed", _embed_first, s)
     if s.marked is None:
         return [first]
-    return [first, _guarded("determinism", check_determinism, s), _guarded("record contract", check_record_contract, s),
-            _guarded("key dependence", check_key_dependence, s)]
+    rest = [_guarded("record contract", check_record_contract, s), _guarded("key dependence", check_key_dependence, s)]
+    return [first, *([_guarded("determinism", check_determinism, s)] if determinism else []), *rest]
 
 
 def check_method(method: str, params: dict | None = None, models: list[str] | None = None,
@@ -140,7 +140,7 @@ def check_method(method: str, params: dict | None = None, models: list[str] | No
         proc = start_second_process(Path(tmp), s.mesh, m.name, KEY, params, sources)
         try:
             with no_network(attempts):
-                for c in cheap_checks(s):
+                for c in cheap_checks(s, determinism=False):
                     rows[c.name] = c
                 if s.marked is not None:
                     rows["read-back"] = _guarded("read-back", check_readback, s)
@@ -154,13 +154,12 @@ def check_method(method: str, params: dict | None = None, models: list[str] | No
                 proc.kill()
                 proc.communicate()
     if s.marked is not None:
-        if rows["determinism"].status != FAIL:
+        with no_network(attempts):
             rows["determinism"] = _guarded("determinism", check_determinism, s, answer)
         rows["network"] = (Check("network", FAIL, f"{len(attempts)} network access(es) during the checks: "
                                  f"{'; '.join(attempts[:3])}: a method runs offline") if attempts else
                            Check("network", PASS, "no connection or name lookup during embedding and extraction"))
-        by_size = sorted(meshes, key=lambda x: x.n_vertices)
-        rows["time and memory"] = _guarded("time and memory", check_cost, s, by_size[0], by_size[-1])
+        rows["time and memory"] = _guarded("time and memory", check_cost, s, meshes)
     out.checks = [rows.get(name) or Check(name, SKIP, "not run: the method does not embed in the first model")
                   for name in ORDER]
     out.elapsed_s = time.perf_counter() - t_start
@@ -185,7 +184,7 @@ def preflight(plan, log=None) -> None:
             continue
         paths = [x.model_path for x in plan.groups if (x.method, x.method_params) == (g.method, g.method_params)]
         mesh = min((_model(p) for p in dict.fromkeys(paths)), key=lambda x: x.n_vertices)
-        s = Subject(method, dict(g.method_params), g.key, mesh)
+        s = Subject(method, dict(g.method_params), KEY, mesh)  # KEY: a value no parameter holds by chance
         checks = cheap_checks(s)
         failed = next((c for c in checks if c.status == FAIL), None)
         if failed is not None and failed.name != "embed":

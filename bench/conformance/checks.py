@@ -62,9 +62,17 @@ class Subject:
     record: dict | None = None
     t_embed_s: float = 0.0
     timings: dict = field(default_factory=dict)  # model name -> (n_vertices, embed s)
+    peaks: dict = field(default_factory=dict)  # model name -> peak bytes of a traced embedding
 
     def embed(self, mesh: Mesh, key: int | None = None, payload=None, **over):
-        return self.method.embed(mesh, self.key if key is None else key, payload, **dict(self.params, **over))
+        """The method's embedding with the subject's parameters (``over`` replacing some); the time of
+        an embedding with them unchanged is kept per mesh (the fastest: a first call pays imports)."""
+        t0 = time.perf_counter()
+        out = self.method.embed(mesh, self.key if key is None else key, payload, **dict(self.params, **over))
+        if not over:
+            t = time.perf_counter() - t0
+            self.timings[mesh.name] = (mesh.n_vertices, min(t, self.timings.get(mesh.name, (0, t))[1]))
+        return out
 
     def extract(self, tested: Mesh, record: dict, original: Mesh):
         return self.method.extract(tested, record, original)  # the original always, as the sweep passes it
@@ -104,7 +112,7 @@ def _diff(a: Mesh, b: Mesh, original: Mesh) -> str:
 def check_determinism(s: Subject, second=None) -> Check:
     """Same key, same bytes: embedded again in this process, and (``second``: the answer of
     ``probes.second_process_answer``) in another process."""
-    again, rec2 = s.embed(s.mesh)
+    (again, rec2), s.peaks[s.mesh.name] = peak_memory(lambda: s.embed(s.mesh))  # traced: its memory, not its time
     if mesh_digest(again) != mesh_digest(s.marked):
         return Check("determinism", FAIL, f"the same key gave another mesh in the same process "
                      f"({_diff(s.marked, again, s.mesh)}): draw every random number from the key "
@@ -251,9 +259,7 @@ def check_false_positives(s: Subject, models: list[Mesh]) -> Check:
             record = s.record
         else:
             try:
-                t0 = time.perf_counter()
                 _, record = s.embed(mesh)
-                s.timings[mesh.name] = (mesh.n_vertices, time.perf_counter() - t0)
             except Exception as exc:  # noqa: BLE001
                 skipped.append(f"{mesh.name}: {one_line(exc)}")
                 continue
@@ -265,7 +271,7 @@ def check_false_positives(s: Subject, models: list[Mesh]) -> Check:
     if not total:
         return Check("false positives", WARN, "no model to test: " + "; ".join(skipped))
     share = hits / total
-    threshold = s.params.get("threshold", getattr(s.method, "threshold", None))
+    threshold = s.method.validate(s.params).get("threshold")
     detail = (f"{hits} of {total} unwatermarked meshes detected ({share:.0%}; max rho {max(rhos):.3g}"
               + (f", threshold {threshold}" if threshold is not None else "") + ")"
               + (f"; not embedded: {'; '.join(skipped)}" if skipped else ""))
@@ -288,7 +294,7 @@ def check_calibration(s: Subject, param: str = "alpha") -> Check:
     d = []
     for x in strengths:
         try:
-            marked, _ = s.embed(s.mesh, **{param: x})
+            marked = s.marked if x == base and s.marked is not None else s.embed(s.mesh, **{param: x})[0]
         except Exception as exc:  # noqa: BLE001
             return Check("calibration", WARN, f"{param} = {x:.4g} does not embed ({one_line(exc)})")
         d.append(measure(["mrms"], s.mesh, marked)["mrms"])
@@ -323,15 +329,17 @@ def _size(n: int) -> str:
     return f"{n / 2**20:.1f} MiB" if n >= 2**20 else f"{n / 2**10:.0f} KiB"
 
 
-def check_cost(s: Subject, small: Mesh, large: Mesh) -> Check:
-    """Time (from untraced embeddings) and peak memory (tracemalloc) of embed + extract at two sizes."""
+def check_cost(s: Subject, meshes: list[Mesh]) -> Check:
+    """Time (the fastest untraced embedding) and peak memory (tracemalloc) of embed + extract at the
+    smallest and the largest of ``meshes`` that the method embeds in (the false-positive check
+    embedded each)."""
+    embedded = sorted((m for m in meshes if m.name in s.timings), key=lambda m: m.n_vertices)
     parts, status = [], PASS
-    for mesh in dict.fromkeys((small, large)):
-        if mesh.name not in s.timings:
-            t0 = time.perf_counter()
-            s.embed(mesh)
-            s.timings[mesh.name] = (mesh.n_vertices, time.perf_counter() - t0)
-        (marked, record), peak = peak_memory(lambda: s.embed(mesh))
+    for mesh in dict.fromkeys((embedded[0], embedded[-1])):
+        if mesh is s.mesh and mesh.name in s.peaks:
+            marked, record, peak = s.marked, s.record, s.peaks[mesh.name]
+        else:
+            (marked, record), peak = peak_memory(lambda: s.embed(mesh))
         t0 = time.perf_counter()
         s.extract(marked, record, mesh)
         t_x = time.perf_counter() - t0
