@@ -124,6 +124,13 @@ def test_the_network_guard_refuses_and_records_a_connection():
     assert len(attempts) == 1
 
 
+def test_a_method_that_opens_a_connection_fails_the_network_check(blobs):
+    verdict = check_method("ck_online", models=[blobs[1]], plugins=[PLUGIN])
+    network = verdict.check("network")
+    assert network.status == "fail" and "192.0.2.1" in network.detail
+    assert verdict.check("determinism").status == "pass" and not verdict.ok
+
+
 def _config(tmp_path: Path, model: str, method: str) -> Path:
     cfg = tmp_path / "sweep.yaml"
     cfg.write_text(f"name: t\nplugins: [{PLUGIN}]\nmodels: [{model}]\nmethods:\n  - name: {method}\n"

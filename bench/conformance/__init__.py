@@ -156,10 +156,10 @@ def check_method(method: str, params: dict | None = None, models: list[str] | No
     if s.marked is not None:
         with no_network(attempts):
             rows["determinism"] = _guarded("determinism", check_determinism, s, answer)
+            rows["time and memory"] = _guarded("time and memory", check_cost, s, meshes)
         rows["network"] = (Check("network", FAIL, f"{len(attempts)} network access(es) during the checks: "
                                  f"{'; '.join(attempts[:3])}: a method runs offline") if attempts else
                            Check("network", PASS, "no connection or name lookup during embedding and extraction"))
-        rows["time and memory"] = _guarded("time and memory", check_cost, s, meshes)
     out.checks = [rows.get(name) or Check(name, SKIP, "not run: the method does not embed in the first model")
                   for name in ORDER]
     out.elapsed_s = time.perf_counter() - t_start

@@ -52,7 +52,7 @@ class Check:
 @dataclass
 class Subject:
     """The method under check and what every check shares: its parameters, the check's key, the
-    primary mesh with its marked copy (made under the network guard), and timings."""
+    primary mesh with its marked copy (made under the network guard), and the models it embeds in."""
 
     method: Method
     params: dict
@@ -61,18 +61,11 @@ class Subject:
     marked: Mesh | None = None
     record: dict | None = None
     t_embed_s: float = 0.0
-    timings: dict = field(default_factory=dict)  # model name -> (n_vertices, embed s)
-    peaks: dict = field(default_factory=dict)  # model name -> peak bytes of a traced embedding
+    embedded: set = field(default_factory=set)  # names of the models the method embeds in
 
     def embed(self, mesh: Mesh, key: int | None = None, payload=None, **over):
-        """The method's embedding with the subject's parameters (``over`` replacing some); the time of
-        an embedding with them unchanged is kept per mesh (the fastest: a first call pays imports)."""
-        t0 = time.perf_counter()
-        out = self.method.embed(mesh, self.key if key is None else key, payload, **dict(self.params, **over))
-        if not over:
-            t = time.perf_counter() - t0
-            self.timings[mesh.name] = (mesh.n_vertices, min(t, self.timings.get(mesh.name, (0, t))[1]))
-        return out
+        """The method's embedding with the subject's parameters (``over`` replacing some)."""
+        return self.method.embed(mesh, self.key if key is None else key, payload, **dict(self.params, **over))
 
     def extract(self, tested: Mesh, record: dict, original: Mesh):
         return self.method.extract(tested, record, original)  # the original always, as the sweep passes it
@@ -112,7 +105,7 @@ def _diff(a: Mesh, b: Mesh, original: Mesh) -> str:
 def check_determinism(s: Subject, second=None) -> Check:
     """Same key, same bytes: embedded again in this process, and (``second``: the answer of
     ``probes.second_process_answer``) in another process."""
-    (again, rec2), s.peaks[s.mesh.name] = peak_memory(lambda: s.embed(s.mesh))  # traced: its memory, not its time
+    again, rec2 = s.embed(s.mesh)
     if mesh_digest(again) != mesh_digest(s.marked):
         return Check("determinism", FAIL, f"the same key gave another mesh in the same process "
                      f"({_diff(s.marked, again, s.mesh)}): draw every random number from the key "
@@ -260,6 +253,7 @@ def check_false_positives(s: Subject, models: list[Mesh]) -> Check:
         else:
             try:
                 _, record = s.embed(mesh)
+                s.embedded.add(mesh.name)
             except Exception as exc:  # noqa: BLE001
                 skipped.append(f"{mesh.name}: {one_line(exc)}")
                 continue
@@ -329,21 +323,27 @@ def _size(n: int) -> str:
     return f"{n / 2**20:.1f} MiB" if n >= 2**20 else f"{n / 2**10:.0f} KiB"
 
 
+def _fresh(mesh: Mesh) -> Mesh:
+    """A copy of ``mesh`` without what a method cached on it (an eigenbasis, a frame)."""
+    return Mesh(mesh.vertices.copy(), mesh.faces.copy(), mesh.name)
+
+
 def check_cost(s: Subject, meshes: list[Mesh]) -> Check:
-    """Time (the fastest untraced embedding) and peak memory (tracemalloc) of embed + extract at the
-    smallest and the largest of ``meshes`` that the method embeds in (the false-positive check
-    embedded each)."""
-    embedded = sorted((m for m in meshes if m.name in s.timings), key=lambda m: m.n_vertices)
+    """Time and peak memory (tracemalloc) of embed + extract at the smallest and the largest of
+    ``meshes`` the method embeds in (the false-positive check embedded each), each on a fresh copy
+    (a method may cache per mesh) and after a first call (imports, compilation): time untraced,
+    memory from another embedding, traced."""
+    embedded = sorted((m for m in meshes if m.name in s.embedded or m is s.mesh), key=lambda m: m.n_vertices)
     parts, status = [], PASS
     for mesh in dict.fromkeys((embedded[0], embedded[-1])):
-        if mesh is s.mesh and mesh.name in s.peaks:
-            marked, record, peak = s.marked, s.record, s.peaks[mesh.name]
-        else:
-            (marked, record), peak = peak_memory(lambda: s.embed(mesh))
+        fresh = _fresh(mesh)
         t0 = time.perf_counter()
-        s.extract(marked, record, mesh)
+        marked, record = s.embed(fresh)
+        t_e = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        s.extract(marked, record, fresh)
         t_x = time.perf_counter() - t0
-        t_e = s.timings[mesh.name][1]
+        _, peak = peak_memory(lambda: s.embed(_fresh(mesh)))
         if t_e > SLOW_S or peak > LARGE_BYTES:
             status = WARN
         parts.append(f"{mesh.name} ({mesh.n_vertices} v): embed {t_e:.2f} s, extract {t_x:.2f} s, "

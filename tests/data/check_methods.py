@@ -9,7 +9,8 @@
 - ``ck_hashed``: adds a jitter seeded by ``hash(str)``: the same mesh twice in one process,
   another in a process with another hash seed;
 - ``ck_divisor``: its ``alpha`` is a "safety divisor": the strength used is 0.0025 / alpha, so
-  the distortion falls as alpha grows.
+  the distortion falls as alpha grows;
+- ``ck_online``: opens a connection at every embedding.
 """
 from __future__ import annotations
 
@@ -91,3 +92,19 @@ class Divisor(_Wrapped):
     def _inner(self, params: dict) -> dict:
         p = self.validate(params)
         return dict(p, alpha=0.0025 / p["alpha"])
+
+
+@register_method
+class Online(_Wrapped):
+    """``ck_online``: tries to fetch something at every embedding (and goes on when it cannot)."""
+
+    name = "ck_online"
+
+    def embed(self, mesh, key, payload=None, **params):
+        import socket
+
+        try:
+            socket.create_connection(("192.0.2.1", 80), timeout=0.01).close()  # TEST-NET-1: never routed
+        except OSError:
+            pass
+        return super().embed(mesh, key, payload, **params)
