@@ -25,10 +25,22 @@ PLUGIN = str(Path(__file__).parent / "data" / "check_methods.py")
 
 @pytest.fixture(scope="module")
 def blobs(tmp_path_factory):
-    """Two small test meshes as files (2562 and 642 vertices) and the methods of PLUGIN registered."""
-    ensure_plugins(plugin_sources([PLUGIN], Path.cwd()))
+    """Two small test meshes as files (2562 and 642 vertices) and the methods of PLUGIN registered
+    (unregistered afterwards: other tests compare the registry with `meshmark methods`)."""
+    import sys
+
+    from watermark import plugins
+    from watermark.base import METHODS, ORIGINS
+
+    sources = plugin_sources([PLUGIN], Path.cwd())
+    ensure_plugins(sources)
     folder = tmp_path_factory.mktemp("blobs")
-    return [str(save_mesh(blob(sub), folder / f"blob{sub}.ply")) for sub in (4, 3)]
+    yield [str(save_mesh(blob(sub), folder / f"blob{sub}.ply")) for sub in (4, 3)]
+    for name in [n for n in METHODS if n.startswith("ck_")]:
+        METHODS.pop(name)
+        ORIGINS.pop(name, None)
+    sys.modules.pop(sources[0].module_name, None)
+    plugins._IMPORTED.pop(sources[0].module_name, None)
 
 
 def subject(name: str, mesh_path: str) -> Subject:
