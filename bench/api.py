@@ -5,7 +5,8 @@
 >>> df[df.hypothesis == "h1"].groupby(["method_label", "attack"]).rho.mean()  # doctest: +SKIP
 
 :func:`run` is the one sweep driver: it loads and validates the config (its ``plugins:``
-first), lays out the plan, runs it through the cell store (``bench.sweep.driver``), writes
+first), lays out the plan, runs the cheap conformance checks of every method that is not built-in
+(``bench.conformance.preflight``: a fail stops it before any cell), runs it through the cell store (``bench.sweep.driver``), writes
 ``results.csv``, the report (``bench.report.run_report``) and ``manifest.json``, and returns a
 :class:`SweepResult`. :func:`run_sweep` is the same returning the CSV as a ``pandas.DataFrame``.
 A config is a YAML path, a mapping (paths in it relative to the current folder) or a validated
