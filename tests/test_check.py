@@ -47,6 +47,7 @@ def subject(name: str, mesh_path: str) -> Subject:
     return Subject(get_method(name), {}, KEY, load_mesh(mesh_path))
 
 
+@pytest.mark.slow  # the whole check, with its second process
 def test_a_well_behaved_method_passes_every_check(blobs, capsys):
     rc = main(["check", "ck_good", "--plugin", PLUGIN, "--model", *blobs, "--json"])
     verdict = json.loads(capsys.readouterr().out)
@@ -136,6 +137,7 @@ def test_the_network_guard_refuses_and_records_a_connection():
     assert len(attempts) == 1
 
 
+@pytest.mark.slow  # the whole check, with its second process
 def test_a_method_that_opens_a_connection_fails_the_network_check(blobs):
     verdict = check_method("ck_online", models=[blobs[1]], plugins=[PLUGIN])
     network = verdict.check("network")
