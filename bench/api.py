@@ -5,7 +5,8 @@
 >>> df[df.hypothesis == "h1"].groupby(["method_label", "attack"]).rho.mean()  # doctest: +SKIP
 
 :func:`run` is the one sweep driver: it loads and validates the config (its ``plugins:``
-first), lays out the plan, runs it through the cell store (``bench.sweep.driver``), writes
+first), lays out the plan, runs the cheap conformance checks of every method that is not built-in
+(``bench.conformance.preflight``: a fail stops it before any cell), runs it through the cell store (``bench.sweep.driver``), writes
 ``results.csv``, the report (``bench.report.run_report``) and ``manifest.json``, and returns a
 :class:`SweepResult`. :func:`run_sweep` is the same returning the CSV as a ``pandas.DataFrame``.
 A config is a YAML path, a mapping (paths in it relative to the current folder) or a validated
@@ -23,6 +24,7 @@ from typing import Any, Callable
 
 from watermark.errors import ConfigError, MeshmarkError
 
+from .conformance import check_method, preflight
 from .sweep.config import SweepConfig, load_sweep_config
 from .sweep.declared import plan_settings
 from .report.run_report import write_report
@@ -31,7 +33,7 @@ from .sweep.runner import Plan, make_plan
 from .sweep.store import OutputLock, package_version
 from .sweep.driver import Interrupted, check_output_dir, execute
 
-__all__ = ["SweepResult", "load_sweep_config", "run", "run_sweep", "read_results", "write_report"]
+__all__ = ["SweepResult", "check_method", "load_sweep_config", "run", "run_sweep", "read_results", "write_report"]
 
 
 @dataclass
@@ -73,6 +75,7 @@ def run(config: str | Path | dict | SweepConfig, out: str | Path | None = None, 
     """
     cfg, text, cfg_path = load_sweep_config(config, config_path)
     plan = make_plan(cfg, cfg_path if models_dir is None else Path(models_dir) / cfg_path.name)
+    preflight(plan, log)  # the cheap conformance checks of every plugin method (none for the built-ins)
     out_dir = Path(out if out is not None else cfg.output)
     try:
         check_output_dir(out_dir)
