@@ -108,7 +108,7 @@ def cmd_check(args) -> int:
     from .conformance import check_method
 
     verdict = check_method(args.method, parse_cli_params(args.param), models=args.model, plugins=args.plugin or (),
-                           calibrate_param=args.calibrate_param)
+                           calibrate_param=args.calibrate_param, selfcheck=args.selfcheck)
     print(json.dumps(verdict.to_dict(), indent=1) if args.json else verdict.table())
     return 0 if verdict.ok else 1
 
@@ -329,6 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "is the one every check embeds in")
     ck.add_argument("--calibrate-param", default="alpha", metavar="NAME",
                     help="the strength parameter a config calibrates (calibrate.param; alpha)")
+    ck.add_argument("--selfcheck", choices=("exact", "detect", "off"),
+                    help="the read-back criterion, as a config's selfcheck: sets it (default: the method's own)")
     ck.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     ck.set_defaults(func=cmd_check)
 

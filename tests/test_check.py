@@ -14,33 +14,37 @@ import pytest
 
 from bench.cli import main
 from bench.conformance import KEY, Subject, cheap_checks, check_method, preflight
-from bench.conformance.checks import check_calibration, check_determinism, check_record_contract
+from bench.conformance.checks import check_calibration, check_determinism, check_readback, check_record_contract
 from bench.conformance.probes import blob, no_network, second_process_answer, start_second_process
 from watermark.base import get_method
 from watermark.mesh import load_mesh, save_mesh
 from watermark.plugins import ensure_plugins, plugin_sources
 
 PLUGIN = str(Path(__file__).parent / "data" / "check_methods.py")
+#: a zero-bit detector that resamples (reads rho ~ 0.98 from its own mesh), from the self-check's tests
+OUTSIDE = str(Path(__file__).parent / "data" / "plugins" / "outside_methods.py")
 
 
 @pytest.fixture(scope="module")
 def blobs(tmp_path_factory):
-    """Two small test meshes as files (2562 and 642 vertices) and the methods of PLUGIN registered
-    (unregistered afterwards: other tests compare the registry with `meshmark methods`)."""
+    """Two small test meshes as files (2562 and 642 vertices) and the methods of PLUGIN and OUTSIDE
+    registered (unregistered afterwards: other tests compare the registry with `meshmark methods`)."""
     import sys
 
     from watermark import plugins
     from watermark.base import METHODS, ORIGINS
 
-    sources = plugin_sources([PLUGIN], Path.cwd())
+    before = set(METHODS)
+    sources = plugin_sources([PLUGIN, OUTSIDE], Path.cwd())
     ensure_plugins(sources)
     folder = tmp_path_factory.mktemp("blobs")
     yield [str(save_mesh(blob(sub), folder / f"blob{sub}.ply")) for sub in (4, 3)]
-    for name in [n for n in METHODS if n.startswith("ck_")]:
+    for name in set(METHODS) - before:
         METHODS.pop(name)
         ORIGINS.pop(name, None)
-    sys.modules.pop(sources[0].module_name, None)
-    plugins._IMPORTED.pop(sources[0].module_name, None)
+    for src in sources:
+        sys.modules.pop(src.module_name, None)
+        plugins._IMPORTED.pop(src.module_name, None)
 
 
 def subject(name: str, mesh_path: str) -> Subject:
@@ -191,3 +195,19 @@ def test_apply_attack_with_its_arguments_swapped_says_so():
 
     with pytest.raises(ParameterError, match=r"arguments swapped.*apply_attack\('similarity', mesh"):
         apply_attack(blob(1), "similarity")
+
+
+def test_the_read_back_row_follows_the_criterion_asked_for(blobs):
+    # the resampling detector never reads exactly 1: 'exact' fails with the advice to use 'detect',
+    # 'detect' passes (p far below 1e-3 on 2562 vertices), 'off' is not checked
+    mesh = load_mesh(blobs[0])
+    rows = {}
+    for criterion in ("exact", "detect", "off"):
+        s = Subject(get_method("test_resampled_corr"), {}, KEY, mesh, selfcheck=criterion)
+        s.marked, s.record = s.embed(mesh)
+        rows[criterion] = check_readback(s)
+    assert rows["exact"].status == "fail" and "selfcheck: detect" in rows["exact"].detail, rows["exact"].detail
+    assert rows["detect"].status == "pass" and "'detect' met" in rows["detect"].detail
+    assert rows["off"].status == "skip"
+    with pytest.raises(Exception, match="use one of exact, detect, off"):
+        Subject(get_method("test_resampled_corr"), {}, KEY, mesh, selfcheck="loose").criterion

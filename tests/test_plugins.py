@@ -121,6 +121,21 @@ def test_builtins_come_from_entry_points_with_their_origin():
     assert str(get_attack("noise_uniform").origin) == "built-in"
 
 
+def test_a_plugin_file_importing_a_builtin_first_leaves_it_built_in(tmp_path):
+    # in a fresh process the plugin file is the first to import watermark.cho2007 (to subclass it):
+    # Cho 2007 stays built-in, only the subclass is the plugin's
+    plugin = tmp_path / "sub.py"
+    plugin.write_text("from watermark.cho2007 import ChoMean\nfrom watermark.base import register_method\n\n"
+                      "@register_method\nclass SubCho(ChoMean):\n    name = 'sub_cho'\n")
+    code = ("import watermark\nfrom watermark.plugins import ensure_plugins, plugin_sources\n"
+            f"ensure_plugins(plugin_sources([{str(plugin)!r}], '/'))\n"
+            "from watermark.base import list_methods\n"
+            "print('\\n'.join(f'{m.name}={o}' for m, o in list_methods()))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.splitlines()
+    assert "cho2007_mean=built-in" in out and "cho2007_variance=built-in" in out, out
+    assert f"sub_cho=plugin {plugin}" in out, out
+
+
 def test_one_name_twice_is_an_error_naming_both():
     class Impostor(Method):
         name = "cho2007_mean"

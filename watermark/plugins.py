@@ -24,6 +24,7 @@ is validated, and every local or Dask worker before it runs a task.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import importlib
 import re
@@ -73,8 +74,19 @@ _LOADING: list[Origin] = []  # the origin of the import under way (innermost las
 
 
 def current_origin(module: str) -> Origin:
-    """The origin to record for an object of ``module`` registered now."""
+    """The origin to record for an object of ``module`` registered now. A module that meshmark's
+    own entry points name is built-in whoever imports it first: a plugin file that imports
+    ``watermark.cho2007`` to subclass it must not make Cho 2007 a method of that plugin."""
+    if module in _builtin_modules():
+        return Origin("built-in", module)
     return _LOADING[-1] if _LOADING else Origin(f"module {module}", module)
+
+
+@functools.cache
+def _builtin_modules() -> frozenset[str]:
+    """The modules that meshmark's own entry points (both groups) name."""
+    return frozenset(ep.value.split(":")[0].strip() for group in (METHOD_GROUP, ATTACK_GROUP)
+                     for ep in _entry_points(group) if _dist_name(ep) == BUILTIN_DISTRIBUTION)
 
 
 @contextlib.contextmanager

@@ -119,11 +119,13 @@ def cheap_checks(s: Subject, determinism: bool = True) -> list[Check]:
 
 
 def check_method(method: str, params: dict | None = None, models: list[str] | None = None,
-                 plugins: list[str] | tuple = (), calibrate_param: str = "alpha") -> Conformance:
+                 plugins: list[str] | tuple = (), calibrate_param: str = "alpha",
+                 selfcheck: str | None = None) -> Conformance:
     """The conformance verdict of ``method`` with ``params`` (module docstring). ``models``: mesh
     paths or built-in names (default ``DEFAULT_MODELS``; the first is the one every check embeds in);
     ``plugins``: modules or ``.py`` files to import first (as ``--plugin``), also in the second
-    process; ``calibrate_param``: the parameter a config would calibrate. A user error (unknown
+    process; ``calibrate_param``: the parameter a config would calibrate; ``selfcheck``: the read-back
+    criterion as a config's ``selfcheck:`` would set it (None: the method's declared one). A user error (unknown
     method, model or parameter) raises a ``MeshmarkError``; whatever the method does is a row."""
     t_start = time.perf_counter()
     sources = plugin_sources(list(plugins), Path.cwd(), where="--plugin")
@@ -133,7 +135,8 @@ def check_method(method: str, params: dict | None = None, models: list[str] | No
     m.validate(params)
     meshes = [load_mesh(x) for x in (models or DEFAULT_MODELS)]
     out = Conformance(m.name, str(ORIGINS.get(m.name, "?")), params, [(x.name, x.n_vertices) for x in meshes])
-    s = Subject(m, params, KEY, meshes[0])
+    s = Subject(m, params, KEY, meshes[0], selfcheck=selfcheck)
+    s.criterion  # an unknown criterion is a user error, before any work
     attempts: list[str] = []
     rows: dict[str, Check] = {}
     with tempfile.TemporaryDirectory(prefix="meshmark-check-") as tmp:
@@ -184,7 +187,8 @@ def preflight(plan, log=None) -> None:
             continue
         paths = [x.model_path for x in plan.groups if (x.method, x.method_params) == (g.method, g.method_params)]
         mesh = min((_model(p) for p in dict.fromkeys(paths)), key=lambda x: x.n_vertices)
-        s = Subject(method, dict(g.method_params), KEY, mesh)  # KEY: a value no parameter holds by chance
+        s = Subject(method, dict(g.method_params), KEY, mesh,  # KEY: a value no parameter holds by chance
+                    selfcheck=getattr(g, "selfcheck", None))
         checks = cheap_checks(s)
         failed = next((c for c in checks if c.status == FAIL), None)
         if failed is not None and failed.name != "embed":

@@ -62,6 +62,7 @@ class Subject:
     record: dict | None = None
     t_embed_s: float = 0.0
     embedded: set = field(default_factory=set)  # names of the models the method embeds in
+    selfcheck: str | None = None  # the read-back criterion asked for (a config's selfcheck:); None: declared
 
     def embed(self, mesh: Mesh, key: int | None = None, payload=None, **over):
         """The method's embedding with the subject's parameters (``over`` replacing some)."""
@@ -72,7 +73,10 @@ class Subject:
 
     @property
     def criterion(self) -> str:
-        return getattr(self.method, "selfcheck", "exact")
+        """The read-back criterion: the one asked for, else the method's declared ``selfcheck``."""
+        from watermark.selfcheck import criterion_of
+
+        return criterion_of(self.method, self.selfcheck)[0]
 
 
 def one_line(exc: BaseException, limit: int = 240) -> str:
@@ -200,10 +204,10 @@ def check_readback(s: Subject) -> Check:
     from watermark.selfcheck import check_embedding, storage_for
 
     if s.criterion == "off":
-        return Check("read-back", SKIP, "the method declares selfcheck = 'off': the sweep does not check it")
+        return Check("read-back", SKIP, "selfcheck 'off': the sweep does not check the read-back")
     storage = storage_for(".ply")
     try:
-        check_embedding(s.method, s.mesh, s.marked, s.record, storage)
+        check_embedding(s.method, s.mesh, s.marked, s.record, storage, s.criterion)
     except MeshmarkError as exc:
         return Check("read-back", FAIL, str(exc))
     res = s.extract(s.marked, s.record, s.mesh)
@@ -310,7 +314,7 @@ def check_smallest_mesh(s: Subject) -> Check:
         try:
             marked, record = s.embed(mesh)
             if s.criterion != "off":
-                check_embedding(s.method, mesh, marked, record)
+                check_embedding(s.method, mesh, marked, record, criterion=s.criterion)
         except Exception as exc:  # noqa: BLE001
             below = f"{mesh.n_vertices} vertices: {one_line(exc)}"
             continue
