@@ -44,6 +44,34 @@ def pyplot():
     return plt
 
 
+#: panels per row of a figure: 4 panels of 4-5.6 inches at 120 dpi stay within about 2700 px
+MAX_COLUMNS = 4
+
+
+def panel_grid(n: int, width: float, height: float, max_columns: int = MAX_COLUMNS):
+    """(figure, the first ``n`` axes in reading order): ``n`` panels of ``width`` x ``height``
+    inches wrapped into rows of at most ``max_columns`` (one row of 8 ROC panels was 4032 px wide);
+    the unused cells of the last row are hidden."""
+    columns = max(1, min(n, max_columns))
+    rows = -(-n // columns)
+    fig, axes = pyplot().subplots(rows, columns, figsize=(width * columns, height * rows), squeeze=False)
+    flat = list(axes.flat)
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    return fig, flat[:n]
+
+
+def threshold_lines(ax, thresholds: dict[str, float], colours: dict[str, str]) -> None:
+    """The detection threshold(s) of the settings drawn in ``ax``, dashed: one grey line when they
+    share one value, else one line per setting in its own colour, each labelled with its value."""
+    values = sorted(set(thresholds.values()))
+    if len(values) == 1:
+        ax.axhline(values[0], color="0.4", ls="--", lw=1, label=f"threshold {values[0]:g}")
+        return
+    for setting, t in thresholds.items():
+        ax.axhline(t, color=colours.get(setting, "0.4"), ls="--", lw=1, label=f"{setting}: threshold {t:g}")
+
+
 def save_figure(fig, out_dir: Path, stem: str, formats) -> list[Path]:
     """``out_dir/stem.<fmt>`` for every format (PDFs without a creation date: the same bytes
     every run), then the figure is closed."""
@@ -59,7 +87,6 @@ def save_figure(fig, out_dir: Path, stem: str, formats) -> list[Path]:
 
 
 def plot_results(df: pd.DataFrame, out_dir: Path, formats=("png", "pdf")) -> list[Path]:
-    plt = pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     d = df[df["status"] == "ok"].copy()
     if d.empty:
@@ -69,19 +96,21 @@ def plot_results(df: pd.DataFrame, out_dir: Path, formats=("png", "pdf")) -> lis
     written = []
     for family, fam in d.groupby("attack_family", sort=False):
         attacks = list(dict.fromkeys(fam["attack"]))
-        fig, axes = plt.subplots(1, len(attacks), figsize=(4.6 * len(attacks), 3.6), squeeze=False)
-        for ax, name in zip(axes[0], attacks):
+        fig, axes = panel_grid(len(attacks), 4.6, 3.6)
+        for ax, name in zip(axes, attacks):
             sub = fam[fam["attack"] == name]
             levels_json = list(dict.fromkeys(sub["level"]))
             xname, xs = _strength_axis([json.loads(l) for l in levels_json])
             pos = dict(zip(levels_json, xs if xname else range(len(xs))))
+            colours = {}
             for setting, s in sub.groupby("setting", sort=False):
                 stats = s.groupby("level", sort=False)["rho"].agg(["mean", "std"]).reindex(levels_json).dropna(how="all")
                 x = [pos[l] for l in stats.index]
                 order = np.argsort(x)
-                ax.errorbar(np.asarray(x)[order], stats["mean"].to_numpy()[order],
-                            yerr=stats["std"].fillna(0).to_numpy()[order], marker="o", capsize=3, label=setting)
-            ax.axhline(float(thresholds[sub.index].iloc[0]), color="0.4", ls="--", lw=1, label="threshold")
+                line = ax.errorbar(np.asarray(x)[order], stats["mean"].to_numpy()[order],
+                                   yerr=stats["std"].fillna(0).to_numpy()[order], marker="o", capsize=3, label=setting)
+                colours[setting] = line[0].get_color()
+            threshold_lines(ax, {st: float(t) for st, t in zip(sub["setting"], thresholds[sub.index])}, colours)
             if xname is None:
                 ax.set_xticks(range(len(xs)))
                 ax.set_xticklabels(xs, rotation=30, ha="right", fontsize=7)
@@ -91,7 +120,7 @@ def plot_results(df: pd.DataFrame, out_dir: Path, formats=("png", "pdf")) -> lis
             ax.set_ylabel("correlation ρ")
             ax.set_title(name)
             ax.grid(alpha=0.3)
-        axes[0][-1].legend(fontsize=7, loc="lower left")
+        axes[-1].legend(fontsize=7, loc="lower left")
         fig.tight_layout()
         written += save_figure(fig, out_dir, f"robustness_{family}", formats)
     return written
@@ -105,11 +134,10 @@ def plot_tradeoff(points: pd.DataFrame, out_dir: Path, title: str = "", formats=
     ``points``: columns model, curve, track, x, y, lo, hi, front; ``points.attrs['xlabel']``."""
     if points.empty:
         return []
-    plt = pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     models = list(dict.fromkeys(points["model"]))
-    fig, axes = plt.subplots(1, len(models), figsize=(5.6 * len(models), 4.2), squeeze=False)
-    for ax, model in zip(axes[0], models):
+    fig, axes = panel_grid(len(models), 5.6, 4.2)
+    for ax, model in zip(axes, models):
         pm = points[points["model"] == model]
         for curve, c in pm.groupby("curve", sort=False):
             c = c.sort_values("x")

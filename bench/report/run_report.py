@@ -188,9 +188,7 @@ def winners(table: pd.DataFrame, which: dict[str, str]) -> pd.Series:
 
 # -- plots ----------------------------------------------------------------------------------------
 def plot_roc(d: pd.DataFrame, out_dir: Path, formats=("png",)) -> list[Path]:
-    from .plots import pyplot, save_figure
-
-    plt = pyplot()
+    from .plots import panel_grid, save_figure
 
     curves = stats.roc_curves(d)
     if not curves:
@@ -201,8 +199,8 @@ def plot_roc(d: pd.DataFrame, out_dir: Path, formats=("png",)) -> list[Path]:
     written = []
     for family in dict.fromkeys(fam_of[k[1]] for k in curves):
         keys = [k for k in curves if fam_of[k[1]] == family]
-        fig, axes = plt.subplots(1, len(settings), figsize=(4.2 * len(settings), 3.9), squeeze=False)
-        for ax, s in zip(axes[0], settings):
+        fig, axes = panel_grid(len(settings), 4.2, 3.9)
+        for ax, s in zip(axes, settings):
             for k in (k for k in keys if k[0] == s):
                 fpr, tpr = curves[k]
                 label = k[1] + ("" if k[2] == "-" else f" {k[2]}") + f" (AUC {aucs.get(k, np.nan):.3f})"
