@@ -186,7 +186,7 @@ def _estimate_wang2011(mesh: Mesh, attacker: AttackerView, gain: float, rng) -> 
     method = attacker.method
     p = method.validate(attacker.params)
     frame, u, cells = method.analyse(mesh.vertices, mesh.faces, p)
-    candidates = np.flatnonzero(method.face_counts(cells, u, mesh.faces) >= p["min_faces"])
+    candidates = method.candidate_cells(frame, cells, u, mesh.faces, p)
     m = cell_moments(u, mesh.faces, cells, frame.sign)[candidates]
     shift = np.where(rng.random(len(candidates)) < 0.5, gain * p["alpha"] / 2.0, 0.0)
     new_u, _ = method.deform(u, mesh.faces, cells, frame, candidates, m + shift, p)
@@ -247,8 +247,8 @@ def estimate_remove(mesh: Mesh, rng, attacker: AttackerView, gain) -> Mesh:
       2011, R2-R3), and the quantisation step Delta is the published strength ``alpha``; the key
       picks which candidate cells carry bits and dithers their lattices, but half a step moves a
       moment from the lattice of one bit value to the other's whatever the dither. The attacker
-      therefore moves the volume moment of a random half of all candidate cells (>= ``min_faces``
-      faces) by ``gain`` x Delta / 2 with the method's own deformation (the pose held, so the
+      therefore moves the volume moment of a random half of all candidate cells (the key-free
+      ``candidate_cells`` rule) by ``gain`` x Delta / 2 with the method's own deformation (the pose held, so the
       owner's extractor finds the same cells), flipping about half of the bits: not an estimate
       of the mark but the method's quantisation used against it (``gain`` 1: a full flip of the
       shifted half; 0.5: those moments on the decision boundary).

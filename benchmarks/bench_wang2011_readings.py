@@ -81,7 +81,7 @@ def candidate_moments(method, mesh, p, ids=None):
     """(frame, cell ids, moments of those cells); ids None: every candidate cell of this mesh."""
     frame, u, cells = method.analyse(mesh.vertices, mesh.faces, p)
     if ids is None:
-        ids = np.flatnonzero(method.face_counts(cells, u, mesh.faces) >= p["min_faces"])
+        ids = method.candidate_cells(frame, cells, u, mesh.faces, p)
     return frame, ids, cell_moments(u, mesh.faces, cells, frame.sign)[ids]
 
 

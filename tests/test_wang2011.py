@@ -251,7 +251,7 @@ def test_local_jacobian_equals_full_finite_differences(method, cow):
     the full moment evaluation (every face, assignment recomputed)."""
     p = method.validate({})
     frame, u, cells = method.analyse(cow.vertices, cow.faces, p)
-    chosen = method.select(cells, u, cow.faces, 1, p, "cow")
+    chosen = method.select(frame, cells, u, cow.faces, 1, p, "cow")
     moved = np.unique(cells.vertex_cell)
     for hold_zz in (False, True):  # True: z_range moments also holds the axial second moment
         full = method._mover(u, cow.faces, cells, frame, moved, chosen, True, hold_zz)
@@ -374,3 +374,46 @@ def test_version_1_record_reads_its_slices_over_the_extent(method, cow):
                                            if k not in ("z_range", "z_sigmas", "z_half")}}
     assert method.extract(wm, old).ber == 0.0
     assert method.extract(wm, {**old, "version": 2}).ber > 0.1  # read with the new default instead
+
+
+def test_candidate_rule_leaves_out_a_thin_part_the_deformation_cannot_move(method):
+    """A body (radius 1, z in [-1, -0.5]) about the axis and a thin rod (radius 0.03, z in
+    [0.5, 1]) at distance 0.6 from it, at the centre of one of 4 sectors; 4 x 2 cells over z in
+    [-1, 1], so the body lies in the 4 cells of the lower slice and the rod alone in one cell of the
+    upper (both on their side of the slice centres: no soft weight crosses). All 5 hold >= 100 faces.
+    The rod lies whole in its cell with mask ~1 (its centre at f_theta = 1/2, the upper slice's outer
+    half): a radial factor t scales its cross-section by (1 + t)^2, so its moment moves by
+    2 pi 0.03^2 0.5 = 0.0028 per unit t, for a unit displacement of 0.6 sqrt(130) (130 vertices at
+    r 0.6): efficiency 4.1e-4, by hand. A body sector moves its wedge (0.39) by about 0.4 for a unit
+    displacement of sqrt(128 / 2) = 8 (128 vertices at r 1, mean mask^2 1/2): about 0.05, 125 x the
+    rod's. So the face count alone keeps 5 cells and the rule (0.25 x the median, a body cell's) 4.
+    """
+    body = trimesh.creation.cylinder(radius=1.0, segment=[[0, 0, -1.0], [0, 0, -0.5]], sections=256)
+    a = 0.6 * np.array([np.cos(np.pi / 4), np.sin(np.pi / 4)])
+    rod = trimesh.creation.cylinder(radius=0.03, segment=[[a[0], a[1], 0.5], [a[0], a[1], 1.0]], sections=64)
+    u = np.r_[body.vertices, rod.vertices]
+    faces = np.r_[body.faces, rod.faces + len(body.vertices)]
+    frame = type("Frame", (), {"sign": 1.0})()  # u is already canonical; the outward surface has volume > 0
+    p = method.validate({"n_theta": 4, "n_z": 2, "z_range": "fixed", "z_half": 1.0, "min_faces": 100})
+    cells = cylinder_cells.cut_cells(u, faces, 4, 2, "sine", "soft", p["quadrature"], "fixed", z_half=1.0)
+    rod_cell = 1 * 4 + 2  # upper slice, sector of theta = pi / 4 (centre of sector 2 of [-pi, pi))
+    counts = method.face_counts(cells, u, faces)
+    assert list(np.flatnonzero(counts >= 100)) == [0, 1, 2, 3, rod_cell]
+    assert list(method.candidate_cells(frame, cells, u, faces, {**p, "min_efficiency": 0.0})) == [0, 1, 2, 3, rod_cell]
+    assert list(method.candidate_cells(frame, cells, u, faces, p)) == [0, 1, 2, 3]
+    eff = method.cell_efficiency(frame, cells, u, faces, np.array([0, 1, 2, 3, rod_cell]))
+    assert np.allclose(eff[:4], eff[0], rtol=0.05)  # the 4 body sectors alike
+    assert eff[4] == pytest.approx(2 * np.pi * 0.03 ** 2 * 0.5 / (0.6 * np.sqrt(130)), rel=0.03)
+    assert eff[4] < 0.02 * eff[0]
+
+
+def test_version_2_record_keeps_the_face_count_rule(method, cow):
+    """Records written before ``min_efficiency`` existed (version 2) re-select their cells
+    (``candidates: recompute``) by the face count alone: read so."""
+    p = method.validate({})
+    frame, u, cells = method.analyse(cow.vertices, cow.faces, p)
+    assert len(method.candidate_cells(frame, cells, u, cow.faces, p)) < \
+        len(method.candidate_cells(frame, cells, u, cow.faces, {**p, "min_efficiency": 0.0}))
+    wm, rec = method.embed(cow, 2, candidates="recompute", min_efficiency=0.0)
+    old = {**rec, "version": 2, "params": {k: v for k, v in rec["params"].items() if k != "min_efficiency"}}
+    assert method.extract(wm, old).ber == 0.0

@@ -79,7 +79,8 @@ from .mesh import Mesh
 from .params import Param
 from .volume_moments import face_terms, triple_product, normalise, third_moments, volume_moments
 
-RECORD_VERSION = 2  # 2: params hold z_range; a version-1 record's slices span the vertex extent
+RECORD_VERSION = 3  # 2: params hold z_range (a version-1 record's slices span the vertex extent);
+                    # 3: params hold min_efficiency (an older record's candidates are the face count's)
 CELL_TAG = 2011    # key stream of the cell permutation
 DITHER_TAG = 2012  # key stream of the SCS dithers
 ZONE_SLACK = 1e-3  # a moment within (1 - alpha_scs) Delta / 2 + ZONE_SLACK Delta of Q_b counts as on target
@@ -93,6 +94,17 @@ def lattice_point(m: np.ndarray, bits: np.ndarray, dither: np.ndarray, step: flo
 
 def read_bits(m: np.ndarray, dither: np.ndarray, step: float) -> np.ndarray:
     return (np.round((m - dither) / (step / 2.0)).astype(np.int64) % 2).astype(np.int8)
+
+
+def unit_displacement(u: np.ndarray, cells: Cells, moved: np.ndarray) -> np.ndarray:
+    """(len(moved),) sqrt(sum_v (w_v r_v)^2) over each moved cell's vertices: the displacement of
+    a unit radial factor (R5), floored at 1e-15 for a cell without movable vertices."""
+    r2 = (u[:, 0] ** 2 + u[:, 1] ** 2) * cells.mask ** 2
+    slot_of = np.full(cells.n_cells, -1, dtype=np.int64)
+    slot_of[moved] = np.arange(len(moved))
+    sv = slot_of[cells.vertex_cell]
+    energy = np.bincount(sv[sv >= 0], weights=r2[sv >= 0], minlength=len(moved))
+    return np.sqrt(np.maximum(energy, 1e-30))
 
 
 @register_method
@@ -129,6 +141,10 @@ class Wang2011(Method):
               "assign=soft: the weights are averaged over the centroids of the 4^quadrature sub-triangles "
               "of each face (0: its centroid)", low=0, high=4),
         Param("min_faces", "int", 20, "a candidate cell holds at least this many faces (R3)", "faces", low=1),
+        Param("min_efficiency", "float", 0.25,
+              "a candidate cell's moment moves per unit of vertex displacement at least this share of the median "
+              "candidate's (R3, a reading: 0 = the face count only, the rule before issue 38)", "share of the median",
+              low=0, high=1),
         Param("axis", "str", "major", "cylinder axis: principal axis of the largest or smallest moment",
               choices=("major", "minor")),
         Param("candidates", "str", "record",
@@ -150,21 +166,43 @@ class Wang2011(Method):
         Param("threshold", "float", 0.5, "detected when rho > threshold (rho = 1 - 2 BER)", low=-1, high=1),
     )
 
-    def select(self, cells: Cells, u: np.ndarray, faces: np.ndarray, key: int, p: dict, where: str) -> np.ndarray:
-        """(n_bits,) candidate cells in bit order (R3): keyed cell order, >= min_faces faces."""
-        counts = self.face_counts(cells, u, faces)
+    def select(self, frame, cells: Cells, u: np.ndarray, faces: np.ndarray, key: int, p: dict,
+               where: str) -> np.ndarray:
+        """(n_bits,) candidate cells in bit order (R3): keyed cell order over ``candidate_cells``."""
         order = key_rng(key, CELL_TAG).permutation(cells.n_cells)
-        cand = order[counts[order] >= p["min_faces"]]
+        cand = order[np.isin(order, self.candidate_cells(frame, cells, u, faces, p))]
         if len(cand) < p["n_bits"]:
             raise ParameterError(
                 f"method {self.name}: {where} has {len(cand)} of {cells.n_cells} cells with >= "
-                f"{p['min_faces']} faces, fewer than n_bits={p['n_bits']}; lower n_bits or min_faces, "
-                f"or change n_theta x n_z")
+                f"{p['min_faces']} faces and efficiency >= {p['min_efficiency']} x the median, fewer than "
+                f"n_bits={p['n_bits']}; lower n_bits, min_faces or min_efficiency, or change n_theta x n_z")
         return cand[:p["n_bits"]]
 
     @staticmethod
     def face_counts(cells: Cells, u: np.ndarray, faces: np.ndarray) -> np.ndarray:
         return cells.add_totals(np.zeros(cells.n_cells), u[faces], np.ones(len(faces)))
+
+    def candidate_cells(self, frame, cells: Cells, u: np.ndarray, faces: np.ndarray, p: dict) -> np.ndarray:
+        """Sorted ids of the cells that may carry a bit (R3, key-free): at least ``min_faces`` faces
+        and, with ``min_efficiency`` > 0, an efficiency (``cell_efficiency``) of at least that share
+        of the median over those cells. A reading of ours: the outline has a face count only. A
+        cell the radial deformation can barely move (the section of a thin part away from the
+        axis: leg, tail, ear; its sides facing and facing away from the axis move out together)
+        took most of the least-squares displacement, and the calibration then shrank Delta for all
+        bits (``docs/wang2011-method.md``, "Candidate cells")."""
+        ids = np.flatnonzero(self.face_counts(cells, u, faces) >= p["min_faces"])
+        if p["min_efficiency"] > 0 and len(ids):
+            eff = self.cell_efficiency(frame, cells, u, faces, ids)
+            ids = ids[eff >= p["min_efficiency"] * np.median(eff)]
+        return ids
+
+    @classmethod
+    def cell_efficiency(cls, frame, cells: Cells, u: np.ndarray, faces: np.ndarray, ids: np.ndarray) -> np.ndarray:
+        """(len(ids),) |dM_j / dt_j| / sqrt(sum_v (w_v r_v)^2): how much cell j's own moment moves
+        per unit of vertex displacement when its radial factor t_j moves (R5), the diagonal of the
+        Newton system in the units the solver scales it to (``deform``)."""
+        jac = cls._jacobian(u, faces, cells, frame, ids, ids, False, 1e-4)
+        return np.abs(np.diag(jac)) / unit_displacement(u, cells, ids)
 
     def effective_dithers(self, key: int, p: dict, offsets) -> np.ndarray:
         """d_j: the key dither (``dither: key``), or the key dither plus the original moment's
@@ -295,12 +333,7 @@ class Wang2011(Method):
             # least displacement: the unknowns are scaled by the displacement of a unit factor,
             # sqrt(sum_v (w_v r_v)^2) over the cell's vertices, so the minimum-norm solution is the
             # one of least squared vertex motion
-            r2 = (u[:, 0] ** 2 + u[:, 1] ** 2) * cells.mask ** 2
-            slot_of = np.full(cells.n_cells, -1, dtype=np.int64)
-            slot_of[moved] = np.arange(n)
-            sv = slot_of[cells.vertex_cell]
-            energy = np.bincount(sv[sv >= 0], weights=r2[sv >= 0], minlength=n)
-            col = np.sqrt(np.maximum(energy, 1e-30))
+            col = unit_displacement(u, cells, moved)
             t = np.zeros(n)
             x = u
             for _ in range(p["newton_steps"]):
@@ -339,7 +372,7 @@ class Wang2011(Method):
         faces = mesh.faces
         v = mesh.vertices.copy()
         f0, u0, cells0 = self.analyse(v, faces, p)
-        chosen = self.select(cells0, u0, faces, key, p, mesh.name)
+        chosen = self.select(f0, cells0, u0, faces, key, p, mesh.name)
         offsets = None
         if p["dither"] == "anchored":  # the original moments' place in the lattice, kept in the record
             offsets = np.mod(cell_moments(u0, faces, cells0, f0.sign)[chosen], step)
@@ -350,7 +383,7 @@ class Wang2011(Method):
         for passes in range(1, p["max_passes"] + 2):
             frame, u, cells = self.analyse(v, faces, p)
             if p["candidates"] == "recompute":
-                chosen = self.select(cells, u, faces, key, p, mesh.name)
+                chosen = self.select(frame, cells, u, faces, key, p, mesh.name)
             m = cell_moments(u, faces, cells, frame.sign)[chosen]
             q = lattice_point(m, bits, dither, step)
             off = np.abs(m - q) > zone
@@ -382,6 +415,8 @@ class Wang2011(Method):
         given = dict(record["params"])
         if int(record.get("version", 1)) < 2:
             given.setdefault("z_range", "extent")  # the only range before version 2
+        if int(record.get("version", 1)) < 3:
+            given.setdefault("min_efficiency", 0.0)  # the face count alone before version 3
         p = self.validate(given)
         key = int(record["key"])
         embedded = check_payload(record["payload"], p["n_bits"])
@@ -396,11 +431,10 @@ class Wang2011(Method):
                 chosen = np.asarray(record["cells"], dtype=np.int64)
             else:
                 try:
-                    chosen = self.select(cells, u, tested.faces, key, p, tested.name)
+                    chosen = self.select(frame, cells, u, tested.faces, key, p, tested.name)
                 except ParameterError:
-                    counts = self.face_counts(cells, u, tested.faces)
                     order = key_rng(key, CELL_TAG).permutation(cells.n_cells)
-                    cand = order[counts[order] >= p["min_faces"]]
+                    cand = order[np.isin(order, self.candidate_cells(frame, cells, u, tested.faces, p))]
                     chosen = np.r_[cand, np.setdiff1d(order, cand, assume_unique=True)][:p["n_bits"]]
             m = cell_moments(u, tested.faces, cells, frame.sign)[chosen]
             offsets = record.get("offsets")
