@@ -3,7 +3,8 @@
 # (Horse scan, Elephant, the hole-filled Bunny, Armadillo), 3 keys, under the attacks where the
 # method read near chance before the candidate rule of issue 38 (Loop and √3 as the benchmark's tool
 # runs them, 5 umbrella steps at the tool's default λ 0.03, uniform noise 0.1 %), and the two
-# geometric invariances. docs/wang2011-method.md, "Candidate cells", has the table.
+# geometric invariances; beside it the face-count rule of before (min_efficiency 0).
+# docs/wang2011-method.md, "Candidate cells", has the table.
 #   meshmark run configs/wang2011-models.yaml --jobs 1
 name: wang2011-models
 output: results/wang2011-models/run
@@ -19,6 +20,10 @@ methods:
   - name: wang2011_moments
     label: wang2011-geometric
     params: {n_bits: 64}
+    calibrate: {metric: mrms, target: 0.00018}
+  - name: wang2011_moments    # the face-count candidates before issue 38
+    label: wang2011-face-count
+    params: {n_bits: 64, min_efficiency: 0}
     calibrate: {metric: mrms, target: 0.00018}
 keys: 3
 attacks:

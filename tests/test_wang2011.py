@@ -267,10 +267,10 @@ def test_local_jacobian_equals_full_finite_differences(method, cow):
 def test_midpoint_subdivision_is_read_through_the_face_samples(marked, method, cow):
     """Midpoint subdivision leaves the surface as it is; the face samples (quadrature 2) of a face
     and of its four children nearly coincide, the single centroid (quadrature 0) does not. On the
-    cow (45 faces per cell) 16 samples read at most 2 of 64 bits wrong (keys 1-5: 0 to 2), the
-    centroid about half."""
+    cow (45 faces per cell) 16 samples read at most 4 of 64 bits wrong (keys 1-5: 2 to 4; 1 to 4
+    with the face-count candidates before issue 38), the centroid about half."""
     mesh, wm, rec = marked("cow")
-    assert method.extract(apply_attack("subdivide_midpoint", wm, seed=0), rec).ber <= 2 / 64
+    assert method.extract(apply_attack("subdivide_midpoint", wm, seed=0), rec).ber <= 4 / 64
     wm0, rec0 = method.embed(cow, 3, quadrature=0)
     assert method.extract(apply_attack("subdivide_midpoint", wm0, seed=0), rec0).ber > 0.2
 
@@ -394,7 +394,7 @@ def test_candidate_rule_leaves_out_a_thin_part_the_deformation_cannot_move(metho
     u = np.r_[body.vertices, rod.vertices]
     faces = np.r_[body.faces, rod.faces + len(body.vertices)]
     frame = type("Frame", (), {"sign": 1.0})()  # u is already canonical; the outward surface has volume > 0
-    p = method.validate({"n_theta": 4, "n_z": 2, "z_range": "fixed", "z_half": 1.0, "min_faces": 100})
+    p = method.validate({"n_theta": 4, "n_z": 2, "z_range": "fixed", "z_half": 1.0, "min_faces": 100, "n_bits": 4})
     cells = cylinder_cells.cut_cells(u, faces, 4, 2, "sine", "soft", p["quadrature"], "fixed", z_half=1.0)
     rod_cell = 1 * 4 + 2  # upper slice, sector of theta = pi / 4 (centre of sector 2 of [-pi, pi))
     counts = method.face_counts(cells, u, faces)

@@ -21,8 +21,10 @@ every detail they leave open is one of that outline's readings (R1-R7) and a par
    of mass +- ``z_sigmas`` sigma_z of the normalised solid; ``extent``: lowest to highest vertex;
    ``fixed``: +- ``z_half``; beyond it, the end slices); a face belongs to the cell of its
    centroid, a vertex (for the mask) to the cell it lies in.
-   Candidate cells hold at least ``min_faces`` faces; a keyed permutation of the cells orders them
-   and bit j goes to the j-th candidate. ``candidates: record`` keeps those n_bits cell ids in the
+   Candidate cells hold at least ``min_faces`` faces and, a reading of ours (issue 38), move their
+   moment by at least ``min_efficiency`` x the median candidate's per unit of vertex displacement
+   (``candidate_cells``); a keyed permutation of the cells orders them and bit j goes to the j-th
+   candidate. ``candidates: record`` keeps those n_bits cell ids in the
    record (key-side information, independent of the original mesh: extraction stays blind);
    ``recompute`` re-selects them on the tested mesh by the same rule.
 4. Bit insertion (R4): the patch moment M = sum over its faces of the signed tetrahedron volume
@@ -63,8 +65,11 @@ outline's centroid rule is ``assign: centroid``); the weights are averaged over 
 the face's 4^quadrature sub-triangles (the surface integral of the hat functions, which midpoint
 subdivision keeps), and follow the moving vertices during the deformation. The slices' z range
 (not published) is a moment of the solid, not the vertex extent, which smoothing and
-approximating subdivision pull in (issue 23, measured in the doc); the candidate rule is a face count only (the
-outline's "moment far enough from a cell boundary" is left to the SCS zone). ``rho`` is the normalised correlation of the embedded and extracted
+approximating subdivision pull in (issue 23, measured in the doc); the candidate rule (the outline: a face count) also
+leaves out the cells the radial deformation can barely move (``min_efficiency``, issue 38: on the
+Horse, Elephant and Armadillo a few such cells took most of the least-squares displacement and the
+calibrated Delta collapsed; the outline's "moment far enough from a cell boundary" is left to the
+SCS zone). ``rho`` is the normalised correlation of the embedded and extracted
 +-1 bits (1 - 2 BER); ``p_value`` its normal tail (``watermark.base.correlation_p_value``).
 """
 from __future__ import annotations
@@ -189,11 +194,18 @@ class Wang2011(Method):
         cell the radial deformation can barely move (the section of a thin part away from the
         axis: leg, tail, ear; its sides facing and facing away from the axis move out together)
         took most of the least-squares displacement, and the calibration then shrank Delta for all
-        bits (``docs/wang2011-method.md``, "Candidate cells")."""
+        bits (``docs/wang2011-method.md``, "Candidate cells"). Where fewer than ``n_bits`` cells pass,
+        the ``n_bits`` most efficient are kept (the cow: 66 cells of >= 20 faces, 61 above the
+        share; the 2 least efficient are left out), so the rule never refuses a mesh the face
+        count accepts."""
         ids = np.flatnonzero(self.face_counts(cells, u, faces) >= p["min_faces"])
         if p["min_efficiency"] > 0 and len(ids):
             eff = self.cell_efficiency(frame, cells, u, faces, ids)
-            ids = ids[eff >= p["min_efficiency"] * np.median(eff)]
+            keep = eff >= p["min_efficiency"] * np.median(eff)
+            if keep.sum() < min(p["n_bits"], len(ids)):  # too few left: the n_bits most efficient
+                keep = np.zeros(len(ids), dtype=bool)
+                keep[np.argsort(-eff, kind="stable")[:p["n_bits"]]] = True
+            ids = ids[keep]
         return ids
 
     @classmethod
