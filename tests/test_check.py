@@ -165,6 +165,17 @@ def test_run_stops_before_the_sweep_on_a_non_deterministic_plugin(blobs, tmp_pat
     assert not (out / "results.csv").exists() and not (out / "cells").exists()
 
 
+def test_run_warns_of_a_keyless_plugin_and_runs_it(blobs, tmp_path, capsys):
+    # a keyless method is a finding for the null rows and the page, not a reason to refuse the run
+    from bench.conformance import ConformanceWarning
+
+    out = tmp_path / "out"
+    with pytest.warns(ConformanceWarning, match=r"method ck_keyless: check 'key dependence' failed .* the leaderboard flags it"):
+        rc = main(["run", str(_config(tmp_path, blobs[1], "ck_keyless")), "--out", str(out), "--quiet"])
+    assert rc == 0, capsys.readouterr().err
+    assert (out / "results.csv").read_text().count("\n") == 2  # the header and the one cell
+
+
 def test_preflight_checks_plugins_and_leaves_built_ins_alone(blobs, tmp_path, monkeypatch):
     from bench.sweep.config import load_sweep_config
     from bench.sweep.runner import make_plan

@@ -54,9 +54,16 @@ def _config(tmp_path: Path, trials=2, method="cho2007_mean", metric="", name="re
     return p
 
 
+def _default_sigint() -> None:
+    """In the child: SIGINT to its default, so that Python turns it into KeyboardInterrupt even
+    when the suite runs in a background job, which the shell starts with SIGINT ignored (a
+    process that starts with SIGINT ignored keeps ignoring it, as nohup intends)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _meshmark(*args, **kw):
     return subprocess.Popen([str(VENV_BIN / "meshmark"), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, **kw)
+                            text=True, preexec_fn=_default_sigint, **kw)
 
 
 # -- the lock ------------------------------------------------------------------------------------------

@@ -14,15 +14,19 @@ explains each and its thresholds.
 
 :func:`preflight` is the cheap part (``embed``, ``determinism`` in this process, ``record
 contract``, ``key dependence``) for every method setting of a sweep plan whose method is not
-built-in, on the plan's smallest model; ``bench.api.run`` calls it before the sweep starts and a
-fail stops the run with one line naming the method and the check. Built-in methods are not
-checked (their tests do), so their results and cost do not change.
+built-in, on the plan's smallest model; ``bench.api.run`` calls it before the sweep starts. A fail
+of a check whose failure makes the rows meaningless (:data:`STOPS_THE_RUN`: ``determinism``, the
+``record contract``) stops the run with one line naming the method and the check; a method whose
+detection does not depend on its key still runs, with a warning line, because the null rows
+measure exactly that and the leaderboard flags it (issue 35: "a keyless method is flagged on the
+page"). Built-in methods are not checked (their tests do), so their results and cost do not change.
 """
 from __future__ import annotations
 
 import json
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,7 +40,7 @@ from .checks import (FAIL, PASS, SKIP, WARN, Check, Subject, check_calibration, 
                      check_record_contract, check_smallest_mesh, one_line)
 from .probes import no_network, second_process_answer, start_second_process
 
-__all__ = ["Check", "Conformance", "DEFAULT_MODELS", "check_method", "preflight"]
+__all__ = ["Check", "Conformance", "ConformanceWarning", "DEFAULT_MODELS", "STOPS_THE_RUN", "check_method", "preflight"]
 
 #: the meshes of ``meshmark check`` without ``--model``: the first is the one every check embeds in
 DEFAULT_MODELS = ("pymeshlab:bunny", "pymeshlab:cow", "pymeshlab:bone", "pymeshlab:airplane")
@@ -169,6 +173,14 @@ def check_method(method: str, params: dict | None = None, models: list[str] | No
     return out
 
 
+#: the cheap checks whose failure stops ``meshmark run`` before the sweep (the others warn)
+STOPS_THE_RUN = ("determinism", "record contract")
+
+
+class ConformanceWarning(UserWarning):
+    """A cheap check failed that does not stop the run (``preflight``): the rows will show it."""
+
+
 def preflight(plan, log=None) -> None:
     """The cheap checks (module docstring) of every method setting of ``plan`` (``bench.sweep.runner.Plan``)
     whose method is not built-in, on the plan's smallest model with the setting's parameters;
@@ -190,11 +202,16 @@ def preflight(plan, log=None) -> None:
         s = Subject(method, dict(g.method_params), KEY, mesh,  # KEY: a value no parameter holds by chance
                     selfcheck=getattr(g, "selfcheck", None))
         checks = cheap_checks(s)
-        failed = next((c for c in checks if c.status == FAIL), None)
-        if failed is not None and failed.name != "embed":
+        failed = next((c for c in checks if c.status == FAIL and c.name in STOPS_THE_RUN), None)
+        if failed is not None:
             raise ConformanceError(f"method {g.method_label} ({ORIGINS.get(method.name)}): check {failed.name!r} failed "
                                    f"on {mesh.name}: {failed.detail} (meshmark check {g.method} for the full verdict)")
+        for c in checks:
+            if c.status == FAIL and c.name not in ("embed", *STOPS_THE_RUN):
+                warnings.warn(f"meshmark: warning: method {g.method_label}: check {c.name!r} failed on {mesh.name}: "
+                              f"{c.detail}; the sweep runs and the leaderboard flags it", ConformanceWarning, stacklevel=2)
         if log is not None:
-            verdict = ("embedding failed, left to the sweep: " + failed.detail if failed is not None else
+            embed = next((c for c in checks if c.name == "embed" and c.status == FAIL), None)
+            verdict = ("embedding failed, left to the sweep: " + embed.detail if embed is not None else
                        ", ".join(f"{c.name} {c.status}" for c in checks))
             log(f"check {g.method_label} on {mesh.name}: {verdict}")
