@@ -57,9 +57,12 @@ def wait_for(condition, what: str, timeout: float = 300.0, proc=None) -> None:
 
 
 def wait_at_gate(folder: Path, n: int) -> None:
-    """Say that ticket ``n`` is held, then wait until the gate opens (or give up after ``PATIENCE_S``)."""
+    """Say that ticket ``n`` is held, then wait until the gate opens; give up when this process is
+    orphaned (the run that started it was killed: a failed test must not leave it waiting) or
+    after ``PATIENCE_S``."""
     (folder / f"held-{n:06d}").touch()
-    wait_for((folder / "open").exists, f"test_gate: {folder}/open", PATIENCE_S)
+    parent = os.getppid()
+    wait_for(lambda: (folder / "open").exists() or os.getppid() != parent, f"test_gate: {folder}/open", PATIENCE_S)
 
 
 def _gate(mesh, rng, pass_first: int, delay: float):
